@@ -1,0 +1,41 @@
+#include "rig_common/netns.hpp"
+
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+
+namespace rig {
+
+std::vector<std::string> network_interfaces(const std::string& proc_net_dev) {
+  std::ifstream in(proc_net_dev);
+  std::vector<std::string> names;
+  std::string line;
+  for (int n = 0; std::getline(in, line); ++n) {
+    const auto colon = line.find(':');
+    if (n < 2 || colon == std::string::npos) continue;
+    const auto first = line.find_first_not_of(' ');
+    names.push_back(line.substr(first, colon - first));
+  }
+  return names;
+}
+
+std::string isolation_problem() {
+  const char* netns = std::getenv("RIG_NETNS");
+  if (netns && std::string(netns) == "host") return "";
+  std::string others;
+  for (const auto& name : network_interfaces())
+    if (name != "lo") others += (others.empty() ? "" : ", ") + name;
+  if (others.empty()) return "";
+  return "this network namespace has interfaces besides loopback: " + others;
+}
+
+void require_isolated(const std::string& program) {
+  const std::string problem = isolation_problem();
+  if (problem.empty()) return;
+  std::cerr << program << ": refusing to open LCM/CAN multicast: " << problem
+            << "; run it through tools/isolate (e.g. `tools/isolate build/...`), or `make run`/"
+               "`make test`, which do; set RIG_NETNS=host only on a dedicated lab network, on purpose.\n";
+  std::exit(3);
+}
+
+}  // namespace rig

@@ -1,0 +1,174 @@
+"""Loading the rig description in config/ (YAML), with errors that name the file."""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+RIG_NAMES = ("powercube7", "vertical2")
+
+
+class ConfigError(Exception):
+    """A config file is missing, unreadable or inconsistent."""
+
+
+def config_dir() -> Path:
+    return Path(os.environ.get("RIG_CONFIG_DIR", REPO_ROOT / "config"))
+
+
+def rig_file(rig: str | os.PathLike) -> Path:
+    """`powercube7`/`vertical2` name a file in config/rigs/; anything else is a path."""
+    text = os.fspath(rig)
+    if text.endswith((".yaml", ".yml")) or os.sep in text:
+        return Path(text)
+    return config_dir() / "rigs" / f"{text}.yaml"
+
+
+def load_yaml(path: str | os.PathLike) -> dict[str, Any]:
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    return data
+
+
+def process_config(name: str, rig: str) -> dict[str, Any]:
+    """The section for `rig` of a per-process file such as config/bridge.yaml."""
+    path = config_dir() / f"{name}.yaml"
+    data = load_yaml(path)
+    if rig not in data:
+        raise ConfigError(f"{path}: no section for rig '{rig}'")
+    return data[rig]
+
+
+def fnv1a64(data: bytes) -> int:
+    """FNV-1a, 64 bit: the config hash both C++ and Python compute."""
+    h = 0xCBF29CE484222325
+    for b in data:
+        h ^= b
+        h = (h * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def config_hash(rig: str | os.PathLike) -> str:
+    return f"{fnv1a64(rig_file(rig).read_bytes()):016x}"
+
+
+def transport() -> dict[str, Any]:
+    return load_yaml(config_dir() / "transport.yaml")
+
+
+def lcm_url(override: str | None = None) -> str:
+    """--lcm-url, else LCM_DEFAULT_URL, else config/transport.yaml."""
+    return override or os.environ.get("LCM_DEFAULT_URL") or transport()["lcm_url"]
+
+
+def channel(key: str) -> str:
+    return transport()["channels"][key]
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    module_id: int
+    min: float            # rad
+    max: float            # rad
+    max_velocity: float   # rad/s
+    max_acceleration: float  # rad/s²
+    max_current: float    # A
+    torque_constant: float   # N·m/A
+    mass: float = 0.0     # kg (powercube7 links)
+    viscous_friction: float = 0.0  # N·m·s/rad
+
+
+def _require(d: dict, key: str, where: str):
+    if key not in d:
+        raise ConfigError(f"{where}: missing key '{key}'")
+    return d[key]
+
+
+def parse_joints(items: list[dict], where: str) -> list[Joint]:
+    joints = []
+    for i, j in enumerate(items):
+        w = f"{where}: joints[{i}]"
+        try:
+            joints.append(Joint(
+                name=str(_require(j, "name", w)),
+                module_id=int(_require(j, "module_id", w)),
+                min=math.radians(float(_require(j, "min_deg", w))),
+                max=math.radians(float(_require(j, "max_deg", w))),
+                max_velocity=float(_require(j, "max_velocity", w)),
+                max_acceleration=float(_require(j, "max_acceleration", w)),
+                max_current=float(_require(j, "max_current", w)),
+                torque_constant=float(_require(j, "torque_constant", w)),
+                mass=float(j.get("mass", 0.0)),
+                viscous_friction=float(j.get("viscous_friction", 0.0)),
+            ))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{w}: {exc}") from None
+        if not joints[-1].min < joints[-1].max:
+            raise ConfigError(f"{w}: min_deg must be below max_deg")
+        if not 1 <= joints[-1].module_id <= 31:
+            raise ConfigError(f"{w}: module_id must be 1..31")
+    return joints
+
+
+@dataclass
+class Rig:
+    name: str
+    path: Path
+    robot: Any                 # kinematics.PowerCube7 or kinematics.Vertical2
+    cameras: list              # kinematics.Camera, in config order
+    tasks: dict[str, Any]
+    leds: dict[str, Any]
+    workspace: dict[str, tuple[float, float]] = field(default_factory=dict)
+    image_frame: dict[str, Any] = field(default_factory=dict)
+    raw: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def joints(self) -> list[Joint]:
+        return self.robot.joints
+
+    def camera(self, name: str):
+        for cam in self.cameras:
+            if cam.name == name:
+                return cam
+        raise ConfigError(f"{self.path}: no camera named '{name}' "
+                          f"(have: {', '.join(c.name for c in self.cameras)})")
+
+    @property
+    def hash(self) -> str:
+        return f"{fnv1a64(self.path.read_bytes()):016x}"
+
+
+def load_rig(rig: str | os.PathLike) -> Rig:
+    from . import kinematics  # kinematics depends on Joint from here
+
+    path = rig_file(rig)
+    data = load_yaml(path)
+    where = str(path)
+    name = str(_require(data, "rig", where))
+    robot_cfg = _require(data, "robot", where)
+    kind = _require(robot_cfg, "kind", f"{where}: robot")
+    if kind == "powercube7":
+        robot = kinematics.PowerCube7.from_config(robot_cfg, where)
+    elif kind == "vertical2":
+        robot = kinematics.Vertical2.from_config(robot_cfg, where)
+    else:
+        raise ConfigError(f"{where}: robot.kind '{kind}' is not one of {RIG_NAMES}")
+    cameras = [kinematics.Camera.from_config(c, f"{where}: cameras[{i}]")
+               for i, c in enumerate(_require(data, "cameras", where))]
+    workspace = {k: (float(v[0]), float(v[1])) for k, v in data.get("workspace", {}).items()}
+    return Rig(name=name, path=path, robot=robot, cameras=cameras,
+               tasks=data.get("tasks", {}), leds=data.get("leds", {}),
+               workspace=workspace, image_frame=data.get("image_frame", {}), raw=data)

@@ -1,0 +1,51 @@
+"""PROCESS_STATUS heartbeats, the same for every Python process."""
+from __future__ import annotations
+
+import os
+import time
+
+import rig
+
+from .config import channel
+
+
+class Heartbeat:
+    """Counters of one process, published on PROCESS_STATUS at most every `period` s."""
+
+    def __init__(self, lc, name: str, period: float = 1.0):
+        self.lc, self.name, self.period = lc, name, period
+        self.state = rig.process_status_t.STARTING
+        self.message = ""
+        self.rx = self.tx = self.dropped = self.errors = 0
+        self.counters: dict[str, int] = {}
+        self.metrics: dict[str, float] = {}
+        self._seq = 0
+        self._last = 0.0
+        self._channel = channel("process_status")
+
+    def count(self, name: str, n: int = 1) -> None:
+        self.counters[name] = self.counters.get(name, 0) + n
+
+    def poll(self, now: float | None = None) -> bool:
+        """Publish if a period has passed; returns whether it did."""
+        now = time.monotonic() if now is None else now
+        if now - self._last < self.period:
+            return False
+        self._last = now
+        self.publish()
+        return True
+
+    def publish(self) -> None:
+        msg = rig.process_status_t()
+        msg.utime = int(time.time() * 1e6)
+        msg.seq = self._seq
+        self._seq += 1
+        msg.name, msg.pid, msg.state, msg.message = self.name, os.getpid(), self.state, self.message
+        msg.rx, msg.tx, msg.dropped, msg.errors = self.rx, self.tx, self.dropped, self.errors
+        msg.n_counters = len(self.counters)
+        msg.counter_name = list(self.counters)
+        msg.counter_value = [int(v) for v in self.counters.values()]
+        msg.n_metrics = len(self.metrics)
+        msg.metric_name = list(self.metrics)
+        msg.metric_value = [float(v) for v in self.metrics.values()]
+        self.lc.publish(self._channel, msg.encode())

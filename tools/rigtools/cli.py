@@ -1,0 +1,38 @@
+"""`rig`: one command, one subcommand per tool. Each subcommand module exposes
+`add_arguments(parser)` and `run(args) -> int`."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from rigcommon.config import ConfigError
+
+# name -> (module, one-line help)
+SUBCOMMANDS = {
+    "fk": ("rigtools.kinematics_cli", "forward kinematics of a robot: tip position (JSON)"),
+    "project": ("rigtools.project_cli", "project a world point into a configured camera (JSON)"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rig", description="The LCM visual-servoing rig.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, (module, text) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=text, description=text)
+        p.set_defaults(module=module)
+        importlib.import_module(module).add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return importlib.import_module(args.module).run(args)
+    except ConfigError as exc:
+        print(f"rig {args.command}: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
