@@ -12,6 +12,7 @@ from rigcommon.config import ConfigError
 SUBCOMMANDS = {
     "fk": ("rigtools.kinematics_cli", "forward kinematics of a robot: tip position (JSON)"),
     "project": ("rigtools.project_cli", "project a world point into a configured camera (JSON)"),
+    "log": ("rigtools.logger", "record LCM traffic to an event log, with metadata and sequence-gap counts"),
 }
 
 

@@ -1,0 +1,2 @@
+add_executable(rig_logger rig_logger.cpp)
+target_link_libraries(rig_logger PRIVATE rig_common lcm Threads::Threads)
