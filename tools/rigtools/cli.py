@@ -13,6 +13,7 @@ SUBCOMMANDS = {
     "fk": ("rigtools.kinematics_cli", "forward kinematics of a robot: tip position (JSON)"),
     "project": ("rigtools.project_cli", "project a world point into a configured camera (JSON)"),
     "log": ("rigtools.logger", "record LCM traffic to an event log, with metadata and sequence-gap counts"),
+    "spy": ("rigtools.spy", "terminal monitor: rate, jitter, bandwidth, gaps and fields of every channel"),
     "replay": ("rigtools.replay", "publish a log (speed, channels, offsets, loop), or process-replay one process"),
 }
 
