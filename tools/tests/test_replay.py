@@ -53,8 +53,9 @@ class Listener:
         self.lc = lcm.LCM(lcm_url())
         self.got = {ch: [] for ch in channels}
         for ch in channels:
-            self.lc.subscribe(ch, lambda c, data: self.got[c].append(
+            sub = self.lc.subscribe(ch, lambda c, data: self.got[c].append(
                 (rig.target_t if c == "TARGET" else rig.joint_command_t).decode(data).seq))
+            sub.set_queue_capacity(100000)
 
     def run_while(self, proc, timeout=30):
         deadline = time.monotonic() + timeout
@@ -84,7 +85,7 @@ def test_channel_regex_and_offsets(recorded):
 
 def test_loop_plays_again_until_stopped(recorded):
     listen = Listener()
-    proc = replay(recorded, "-s", "0", "-c", "TARGET", "--loop")
+    proc = replay(recorded, "-s", "10", "-c", "TARGET", "--loop")
     deadline = time.monotonic() + 20
     while len(listen.got["TARGET"]) < 45 and time.monotonic() < deadline:
         listen.lc.handle_timeout(50)
