@@ -1,0 +1,94 @@
+"""The paper's tasks as trajectories, and the figures computed from them."""
+import math
+
+import numpy as np
+import pytest
+
+from rigcommon.config import load_rig
+from rigtools.tasks import Ellipse, Line, Positioning, Sample, SquareWave, TaskRecord, make_task
+
+
+@pytest.fixture(scope="module")
+def pc():
+    return load_rig("powercube7")
+
+
+def test_positioning_line_and_ellipse_follow_seed_1(pc):
+    pos = make_task("powercube7", "positioning", pc.tasks)
+    assert isinstance(pos, Positioning)
+    assert pos.start.tolist() == [-0.1, 0.55, 0.15] and pos.target(3.0)[0].tolist() == [0.1, 0.75, 0.35]
+    line = make_task("powercube7", "line", pc.tasks)
+    assert isinstance(line, Line) and line.start.tolist() == [0.3, 0.7, 0.05]
+    length = np.linalg.norm(np.array([-0.2, 0.6, 0.28]) - [0.3, 0.7, 0.05])
+    end_t = length / 0.02
+    p, v = line.target(end_t / 2)
+    assert np.allclose(p, (np.array([0.3, 0.7, 0.05]) + [-0.2, 0.6, 0.28]) / 2)
+    assert np.linalg.norm(v) == pytest.approx(0.02)
+    p, v = line.target(end_t + 5)
+    assert np.allclose(p, [-0.2, 0.6, 0.28]) and not v.any()
+    ell = make_task("powercube7", "ellipse", pc.tasks)
+    assert isinstance(ell, Ellipse)
+    for t in (0.0, 3.7, 11.0):
+        (x, y, z), vel = ell.target(t)
+        phase = 2 * math.pi * t / ell.period
+        assert (x, y, z) == pytest.approx((0.2 * math.sin(phase), 0.5 + 0.1 * math.cos(phase), 0.05))
+        h = 1e-6
+        num = (ell.target(t + h)[0] - ell.target(t - h)[0]) / (2 * h)
+        assert np.allclose(vel, num, atol=1e-7)
+    assert np.allclose(ell.start, [0.0, 0.6, 0.05])
+
+
+def test_overrides_from_the_command_line(pc):
+    pos = make_task("powercube7", "positioning", pc.tasks, {"start": [0, 0.5, 0.1], "goal": [0.05, 0.6, 0.2]})
+    assert pos.start.tolist() == [0, 0.5, 0.1] and pos.goal.tolist() == [0.05, 0.6, 0.2]
+    line = make_task("powercube7", "line", pc.tasks, {"from": [0, 0.5, 0], "to": [0.1, 0.5, 0], "duration": 3})
+    assert line.start.tolist() == [0, 0.5, 0] and line.duration == 3
+    with pytest.raises(KeyError, match="no task 'square-x'"):
+        make_task("powercube7", "square-x", pc.tasks)
+
+
+def test_square_waves_follow_seed_2():
+    v2 = load_rig("vertical2")
+    sx = make_task("vertical2", "square-x", v2.tasks)
+    sy = make_task("vertical2", "square-y", v2.tasks)
+    assert isinstance(sx, SquareWave)
+    assert sx.target(0.1)[0].tolist() == [95, 15] and sx.target(1 / 0.15 * 0.75)[0].tolist() == [65, 15]
+    assert sy.target(0.1)[0].tolist() == [80, 30] and sy.target(1 / 0.15 * 0.75)[0].tolist() == [80, 0]
+
+
+def test_results_of_a_recorded_positioning(pc):
+    task = make_task("powercube7", "positioning", pc.tasks)
+    rec = TaskRecord(task)
+    for k in range(100):
+        t = 0.1 * k
+        err = 20.0 * math.exp(-t)                      # settles below 0.5 px at t = ln 40 = 3.69 s
+        rec.samples.append(Sample(t, np.array([err, 0, 0, 0]), err * 3.0))
+        rec.positions.append(np.zeros(7) + 0.1)
+        rec.velocities.append(np.full(7, 0.5))
+    res = rec.results("powercube7", "ksom", pc.joints)
+    assert res["final_error_px"] == pytest.approx(20 * math.exp(-9.9))
+    assert res["max_error_px"] == pytest.approx(20)
+    assert res["settle_time_s"] == pytest.approx(3.7)
+    assert res["max_joint_speed_ratio"] == pytest.approx(0.5 / 2.618)
+    assert res["min_joint_limit_margin_rad"] == pytest.approx(math.radians(50) + 0.1)
+    assert res["rms_error_mm"] == pytest.approx(3 * res["rms_error_px"])
+
+
+def test_square_wave_figures():
+    v2 = load_rig("vertical2")
+    task = make_task("vertical2", "square-x", v2.tasks)
+    rec = TaskRecord(task)
+    half = 0.5 / task.frequency
+    for k in range(int(task.duration * 100)):
+        t = k / 100
+        target = task.target(t)[0]
+        since = math.fmod(t * task.frequency, 0.5) / task.frequency   # as SquareWave.level
+        prev = task.target(t - since - 1e-6)[0] if t >= half else target
+        # first-order response with a 2 px steady-state shortfall
+        x = prev[0] + (target[0] - prev[0] - 2 * np.sign(target[0] - prev[0])) * (1 - math.exp(-since / 0.3))
+        rec.features.append((t, np.array([x, 15.0])))
+    res = rec.results("vertical2", "pd", v2.joints)
+    assert res["steady_state_error_px"] == pytest.approx(2.0, abs=0.05)
+    # 10 % and 90 % of the 30 px step on a response that ends 2 px short: tau * ln 25
+    assert res["rise_time_s"] == pytest.approx(0.3 * math.log(25), rel=0.02)
+    assert res["overshoot_px"] == pytest.approx(0.0, abs=1e-9)
