@@ -80,10 +80,12 @@ tasks:
     settle_error_px: 0.5     # settled when |e| stays below this ...
     settle_hold_s: 0.5       # ... for this long
     timeout_s: 30
+    paper: {final_error_px: 0.24}                      # seed 1, simulation
   line:
     from: [0.3, 0.7, 0.05]
     to: [-0.2, 0.6, 0.28]
     speed_m_s: 0.02          # traverse speed (the paper gives none)
+    paper: {rms_mm_min_norm: 0.7, rms_px_min_norm: 0.067, rms_mm_weighted: 1.3, rms_px_weighted: 0.27}
   ellipse:
     # x = a sin t, y = y0 + b cos t, z = z0; one revolution.
     a: 0.2
@@ -91,3 +93,4 @@ tasks:
     y0: 0.5
     z0: 0.05
     period_s: 40
+    paper: {rms_mm_min_norm: 0.68, rms_px_min_norm: 0.165, rms_mm_weighted: 0.62, rms_px_weighted: 0.164}
