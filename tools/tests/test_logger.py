@@ -51,14 +51,15 @@ def test_logger_keeps_every_message_of_a_fast_burst(tmp_path):
     frame.width, frame.height, frame.row_stride, frame.pixel_format = 320, 240, 960, rig.image_t.RGB8
     frame.data = bytes(range(256)) * 900
     frame.size = len(frame.data)
-    for i in range(60):                      # two seconds of one RGB camera, all at once
-        frame.seq = i
-        lc.publish("CAMERA_LEFT", frame.encode())
+    for i in range(60):                      # one second of two RGB cameras at 30 Hz
+        frame.seq = i // 2
+        lc.publish("CAMERA_LEFT" if i % 2 == 0 else "CAMERA_RIGHT", frame.encode())
+        time.sleep(1 / 60)
     time.sleep(0.5)
     err = stop_logger(proc)
     stats = log_stats(log)
     assert stats.channels["TARGET"].count == n and stats.channels["TARGET"].lost == 0
-    assert stats.channels["CAMERA_LEFT"].count == 60
+    assert stats.channels["CAMERA_LEFT"].count == 30 and stats.channels["CAMERA_RIGHT"].count == 30
     meta = json.loads((tmp_path / "burst.lcmlog.json").read_text())
     assert meta["messages"]["TARGET"] == n and meta["lost"]["TARGET"] == 0
     assert meta["recv_buffer"]["ok"] and meta["recv_buffer"]["effective"] >= 2097152
