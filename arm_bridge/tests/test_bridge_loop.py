@@ -1,0 +1,217 @@
+"""The bridge against emulated modules on udp_multicast + LCM (tools/isolate)."""
+import math
+import time
+
+import pytest
+
+import rig
+from arm_bridge import codec as c
+from arm_bridge.driver import StartupError
+from rigcommon.config import load_rig
+from sim_arm.powercube_module import EmulatedModule
+
+from bridge_harness import Harness, module_words_halted
+
+S = rig.joint_status_t
+V, T, CUR = rig.joint_command_t.VELOCITY, rig.joint_command_t.TORQUE, rig.joint_command_t.CURRENT
+
+
+@pytest.mark.parametrize("rig_name", ["powercube7", "vertical2"])
+def test_moves_each_joint_by_velocity_and_by_current(rig_name):
+    with Harness(rig_name, module_timeout_s=0.3) as h:
+        n = len(h.modules)
+        first = h.wait_status(lambda s: s.bridge_state == S.OK)
+        assert all(m.state & c.ST_HOME_OK for m in h.modules)       # startup homed them
+        assert first.command_mode == 0 and first.last_command_seq == -1
+        h.past_guard()
+        start = list(h.wait_status(lambda s: True).position)
+        h.stream([0.5] * n, 0.4)
+        s = h.wait_status(lambda s: s.command_mode == V)
+        assert s.bridge_state == S.OK and s.command_applied == pytest.approx([0.5] * n)
+        for k in range(n):
+            assert s.position[k] - start[k] > 0.1, f"joint {k + 1} did not move"
+            assert s.velocity[k] == pytest.approx(0.5, abs=0.1)
+        h.stream([0.0] * n, 0.2)
+        mid = list(h.wait_status(lambda s: True).position)
+        h.stream([-0.05] * n, 0.3, mode=T)                       # torque → current = τ / k_t
+        s = h.wait_status(lambda s: s.command_mode == T)
+        assert s.bridge_state == S.OK, s.message
+        want_i = [-0.05 / j.torque_constant for j in h.rig.joints]
+        want_i = [max(-j.max_current, x) for x, j in zip(want_i, h.rig.joints)]
+        assert s.command_applied == pytest.approx([i * j.torque_constant for i, j in zip(want_i, h.rig.joints)])
+        for k in range(n):
+            assert s.position[k] < mid[k] - 0.01, f"joint {k + 1} did not move by current"
+            assert s.current[k] == pytest.approx(want_i[k], abs=1e-6)
+        h.stream([0.0] * n, 0.1, mode=CUR)
+        assert h.wait_status(lambda s: s.command_mode == CUR).current == pytest.approx([0.0] * n, abs=1e-6)
+        assert h.traffic and sum(t.n for t in h.traffic) > 100
+        assert {d for t in h.traffic for d in t.direction} == {rig.can_frame_t.TX, rig.can_frame_t.RX}
+
+
+def test_startup_guard_rejects_a_controller_left_running():
+    with Harness("vertical2", module_timeout_s=0.3) as h:
+        h.wait_status(lambda s: True)
+        h.stream([0.3, 0.3], 0.6, period=0.01)       # starts inside the guard, never pauses
+        assert h.counter("rejected_start_guard") > 20
+        s = h.wait_status(lambda s: True)
+        assert s.last_command_seq == -1 and s.command_mode == 0   # held still throughout
+        h.spin(0.3)                                       # the controller restarts
+        h.stream([0.3, 0.3], 0.1)
+        assert h.wait_status(lambda s: s.command_mode == V).last_command_seq >= 0
+
+
+def test_commands_before_the_first_status_are_rejected():
+    h = Harness("vertical2")
+    try:
+        h.mbus.start()
+        h.joints.start()
+        h.bridge.start()
+        h.command([0.1, 0.1], session=h.bridge.session)
+        end = time.monotonic() + 2.0
+        while h.counter("rejected_before_first_status") == 0 and time.monotonic() < end:
+            h.bridge._drain_lcm()
+        assert h.counter("rejected_before_first_status") == 1
+        assert h.bridge.command is None
+    finally:
+        h.joints.stop_event.set()
+        h.joints.join()
+        h.mbus.stop()
+        h.server.shutdown()
+        h.bus.shutdown()
+
+
+def test_every_rejection_is_counted_in_process_status():
+    with Harness("vertical2", module_timeout_s=0.3) as h:
+        h.past_guard()
+        session = h.session
+        h.command([0.1, 0.1], session=session ^ 1)
+        h.command([0.1, 0.1], utime=int((time.time() - 2.0) * 1e6))
+        h.command([0.1, math.nan])
+        h.command([0.1, math.inf], mode=T)
+        h.command([0.1, 0.1, 0.1])
+        h.command([0.1, 0.1], mode=9)
+        h.spin(1.2)
+        counters = dict(zip(h.process[-1].counter_name, h.process[-1].counter_value))
+        assert counters["rejected_session"] == 1
+        assert counters["rejected_stale"] == 1
+        assert counters["rejected_not_finite"] == 2
+        assert counters["rejected_joint_count"] == 1
+        assert counters["rejected_unknown_mode"] == 1
+        assert h.process[-1].errors == 6
+        s = h.wait_status(lambda s: True)
+        assert s.last_command_seq == -1 and list(s.command_applied) == [0.0, 0.0]
+
+
+def test_watchdog_zeroes_velocity_and_resumes():
+    with Harness("powercube7", module_timeout_s=0.3) as h:
+        h.past_guard()
+        h.stream([0.4] * 7, 0.2)
+        assert h.wait_status(lambda s: s.bridge_state == S.OK and s.command_applied[0] > 0.3)
+        t_last = time.monotonic()
+        s = h.wait_status(lambda s: s.bridge_state == S.WATCHDOG)
+        assert time.monotonic() - t_last >= h.settings.command_timeout_s - 0.02
+        assert list(s.command_applied) == [0.0] * 7 and "watchdog" in s.message
+        h.spin(0.1)
+        with h.mbus.lock:
+            assert all(m.drive.velocity == 0.0 for m in h.modules)
+        h.stream([0.2] * 7, 0.1)
+        s = h.wait_status(lambda s: s.bridge_state == S.OK and s.command_applied[0] > 0.1)
+        assert s.command_applied == pytest.approx([0.2] * 7)
+
+
+def test_watchdog_zeroes_current_in_torque_mode():
+    with Harness("vertical2", module_timeout_s=0.3) as h:
+        h.past_guard()
+        h.stream([0.5, 0.5], 0.1, mode=T)
+        s = h.wait_status(lambda s: s.bridge_state == S.WATCHDOG)
+        assert list(s.command_applied) == [0.0, 0.0]
+        h.spin(0.05)
+        with h.mbus.lock:
+            assert all(m.drive.current == 0.0 for m in h.modules)
+
+
+def test_module_error_halts_all_with_clear_message_until_reset_request():
+    with Harness("powercube7", module_timeout_s=0.3) as h:
+        h.past_guard()
+        h.stream([0.2] * 7, 0.1)
+        h.bus.send(c.halt(4).to_message())               # someone halts module 4 behind our back
+        s = h.wait_status(lambda s: s.bridge_state == S.FAULT)
+        assert "module 4 (joint4)" in s.message and "HALTED" in s.message
+        assert "RESET_FAULT" in s.message
+        h.spin(0.1)
+        assert module_words_halted(h)
+        h.stream([0.2] * 7, 0.2)                         # commands do not clear a fault
+        s = h.wait_status(lambda s: True)
+        assert s.bridge_state == S.FAULT and list(s.command_applied) == [0.0] * 7
+        h.request(rig.bridge_request_t.RESET_FAULT, session=h.session + 1)   # wrong session: ignored
+        h.spin(0.2)
+        assert h.wait_status(lambda s: True).bridge_state == S.FAULT
+        h.request(rig.bridge_request_t.RESET_FAULT)
+        s = h.wait_status(lambda s: s.bridge_state == S.OK)
+        assert s.command_mode == 0                       # holds until the next command
+        assert not any(h.module_state(k) & c.ST_HALTED for k in range(7))
+        h.stream([0.2] * 7, 0.1)
+        assert h.wait_status(lambda s: s.command_mode == V).bridge_state == S.OK
+
+
+def test_module_not_answering_faults():
+    with Harness("vertical2", module_timeout_s=0.05) as h:
+        h.past_guard()
+        with h.mbus.lock:
+            del h.mbus.modules[2]
+        s = h.wait_status(lambda s: s.bridge_state == S.FAULT)
+        assert "module 2 (joint2) not answering" in s.message
+
+
+def test_velocity_decelerates_before_joint_limit():
+    rig_cfg = load_rig("powercube7")
+    start = [0.0] * 7
+    start[4] = rig_cfg.joints[4].max - 0.3                 # joint 5: 0.3 rad from +90°
+    with Harness("powercube7", start=start, module_timeout_s=0.3) as h:
+        h.past_guard()
+        cmd = [0.0] * 7
+        cmd[4] = 10.0                                      # far above Table 1 (2.618)
+        peak_v, peak_q = 0.0, -10.0
+        end = time.monotonic() + 0.8
+        while time.monotonic() < end:
+            h.command(cmd)
+            h.spin(0.01)
+            s = h.statuses[-1]
+            peak_v = max(peak_v, max(s.command_applied))
+            with h.mbus.lock:
+                peak_q = max(peak_q, h.joints.q[5])
+        assert peak_v <= rig_cfg.joints[4].max_velocity + 1e-9
+        assert peak_q < rig_cfg.joints[4].max                         # never crossed Table 1
+        assert peak_q > rig_cfg.joints[4].max - math.radians(2.0) - 0.02   # but got to the margin
+        assert not h.module_state(4) & c.ST_BEYOND_SOFT
+        assert h.wait_status(lambda s: True).bridge_state == S.OK
+
+
+def test_startup_refuses_modules_with_looser_limits():
+    rig_cfg = load_rig("vertical2")
+    modules = [EmulatedModule(j) for j in rig_cfg.joints]
+    modules[1].params[c.P_MAX_VEL] = 20.0
+    h = Harness("vertical2", modules=modules)
+    try:
+        h.mbus.start()
+        with pytest.raises(StartupError, match=r"module 2 \(joint2\) limits are looser.*max_velocity 20"):
+            h.bridge.start()
+    finally:
+        h.mbus.stop()
+        h.server.shutdown()
+        h.bus.shutdown()
+
+
+def test_halt_request_halts_until_reset_request():
+    with Harness("vertical2", module_timeout_s=0.3) as h:
+        h.past_guard()
+        h.stream([0.2, 0.2], 0.1)
+        h.request(rig.bridge_request_t.HALT)
+        s = h.wait_status(lambda s: s.bridge_state == S.HALTED)
+        assert "halted by ARM_BRIDGE_REQUEST" in s.message
+        h.spin(0.05)
+        assert module_words_halted(h)
+        h.stream([0.2, 0.2], 0.1)
+        assert h.wait_status(lambda s: True).bridge_state == S.HALTED
+        h.request(rig.bridge_request_t.RESET_FAULT)
+        h.wait_status(lambda s: s.bridge_state == S.OK)

@@ -1,0 +1,155 @@
+"""The I/O-free safety core: every acceptance rule and every clamp."""
+import math
+
+import pytest
+
+import rig
+from arm_bridge.safety import CommandGate, JointLimits, SafetyBoundary, Settings
+from rigcommon.config import ConfigError, load_rig, process_config
+
+V, T, CUR, POS = (rig.joint_command_t.VELOCITY, rig.joint_command_t.TORQUE,
+                  rig.joint_command_t.CURRENT, rig.joint_command_t.POSITION)
+SESSION = 1234567
+WALL = 1_800_000_000_000_000
+
+
+def cmd(values, mode=V, session=SESSION, utime=WALL, seq=1):
+    m = rig.joint_command_t()
+    m.utime, m.seq, m.session, m.mode = utime, seq, session, mode
+    m.value = list(values)
+    m.n = len(m.value)
+    return m
+
+
+def settings(**kw):
+    return Settings(start_guard_s=0.25, staleness_s=0.5, command_timeout_s=0.1, cycle_hz=100, **kw)
+
+
+def open_gate(n=2):
+    g = CommandGate(n, SESSION, settings())
+    g.status_published(10.0)
+    return g
+
+
+def test_settings_from_both_rig_sections():
+    for name in ("powercube7", "vertical2"):
+        s = Settings.from_config(process_config("bridge", name))
+        assert s.command_timeout_s == 0.1 and s.watchdog_refresh_s < 0.1
+    with pytest.raises(ConfigError, match="unknown keys"):
+        Settings.from_config({"cycle_hz": 10, "typo": 1})
+    with pytest.raises(ConfigError, match="well under"):
+        Settings.from_config({"watchdog_refresh_s": 0.2})
+
+
+def test_valid_command_accepted():
+    assert open_gate().check(cmd([0.1, 0.2]), 11.0, WALL) is None
+
+
+@pytest.mark.parametrize("message, reason", [
+    (cmd([0.1, 0.2], session=SESSION + 1), "session"),
+    (cmd([0.1, 0.2], utime=WALL - 600_000), "stale"),
+    (cmd([0.1, 0.2, 0.3]), "joint_count"),
+    (cmd([0.1, 0.2], mode=0), "unknown_mode"),
+    (cmd([0.1, 0.2], mode=5), "unknown_mode"),
+    (cmd([0.1, math.nan]), "not_finite"),
+    (cmd([-math.inf, 0.0], mode=T), "not_finite"),
+])
+def test_rejections(message, reason):
+    g = open_gate()
+    r = g.check(message, 11.0, WALL)
+    assert r.reason == reason and r.first
+    assert g.check(message, 11.0, WALL).first is False
+    assert g.counts[reason] == 2
+
+
+def test_joint_count_field_must_match_values():
+    m = cmd([0.1, 0.2])
+    m.n = 3   # encode() would refuse; a decoded foreign message could disagree
+    assert open_gate().check(m, 11.0, WALL).reason == "joint_count"
+
+
+def test_before_first_status_rejected():
+    g = CommandGate(2, SESSION, settings())
+    assert g.check(cmd([0, 0]), 1.0, WALL).reason == "before_first_status"
+
+
+def test_start_guard_latches_until_the_stream_pauses():
+    g = open_gate()
+    t = 10.1
+    assert g.check(cmd([0, 0]), t, WALL).reason == "start_guard"
+    for _ in range(100):        # a left-over controller streaming at 100 Hz: never accepted
+        t += 0.01
+        assert g.check(cmd([0, 0]), t, WALL).reason == "start_guard"
+    t += 0.3                    # restarted: silent for longer than the guard
+    assert g.check(cmd([0, 0]), t, WALL) is None
+    fresh = open_gate()         # a controller that starts after the guard is fine
+    assert fresh.check(cmd([0, 0]), 10.3, WALL) is None
+
+
+def limits(n=2, **kw):
+    base = dict(name="j", module_id=1, lo=-1.0, hi=1.0, max_velocity=2.0,
+                max_acceleration=8.0, max_current=4.0, torque_constant=0.5)
+    base.update(kw)
+    return [JointLimits(**{**base, "module_id": k + 1}) for k in range(n)]
+
+
+def test_hold_latched_before_first_command():
+    b = SafetyBoundary(limits(), settings())
+    p = b.plan(0.0, None, None, [0.3, -0.2], [0, 0])
+    assert (p.kind, p.values) == ("ramp", [0.3, -0.2])
+    p = b.plan(0.5, None, None, [0.35, -0.1], [0, 0])   # drifted: still the latched pose
+    assert p.values == [0.3, -0.2]
+
+
+def test_velocity_clamped_to_limit():
+    b = SafetyBoundary(limits(), settings())
+    p = b.plan(0.0, cmd([5.0, -5.0]), 0.0, [0.0, 0.0], [0, 0])
+    assert p.kind == "velocity" and p.values == [2.0, -2.0] and p.clamped == [True, True]
+
+
+def test_velocity_decelerates_towards_joint_limit():
+    b = SafetyBoundary(limits(), settings())
+    p = b.plan(0.0, cmd([2.0, -2.0]), 0.0, [0.9, -0.9995], [0, 0])
+    assert p.values[0] == pytest.approx(math.sqrt(2 * 0.5 * 8.0 * 0.1))
+    assert p.values[1] == pytest.approx(-0.0005 / 0.01)          # d / T bound
+    p = b.plan(0.0, cmd([1.0, 1.0]), 0.0, [1.0, 1.2], [0, 0])     # at / beyond the limit
+    assert p.values == [0.0, 0.0]
+    p = b.plan(0.0, cmd([-1.0, -1.0]), 0.0, [1.0, 1.2], [0, 0])   # back inside is allowed
+    assert p.values == [-1.0, -1.0]
+    p = b.plan(0.0, cmd([2.0, 2.0]), 0.0, [0.9, 0.9], [0.0, 1.0])  # latency: 2T·|q̇| off d
+    assert p.values[1] == pytest.approx(math.sqrt(2 * 0.5 * 8.0 * (0.1 - 0.02)))
+
+
+def test_current_clamped_torque_converted_and_braked_beyond_margin():
+    b = SafetyBoundary(limits(), settings())
+    p = b.plan(0.0, cmd([1.0, 9.0], mode=T), 0.0, [0, 0], [0, 0])
+    assert p.kind == "current" and p.values == [2.0, 4.0] and p.applied == [1.0, 2.0]
+    p = b.plan(0.0, cmd([1.0, 1.0], mode=CUR), 0.0, [1.1, 1.1], [0.0, 0.4])
+    assert p.values == [0.0, pytest.approx(-5.0 * 0.4)]
+    p = b.plan(0.0, cmd([-1.0, 1.0], mode=CUR), 0.0, [-1.1, 0.0], [0.0, 0.0])
+    assert p.values == [0.0, 1.0]
+
+
+def test_position_targets_clipped():
+    b = SafetyBoundary(limits(), settings())
+    p = b.plan(0.0, cmd([3.0, -0.5], mode=POS), 0.0, [0, 0], [0, 0])
+    assert (p.kind, p.values) == ("ramp", [1.0, -0.5])
+
+
+def test_watchdog_zero_velocity_zero_current_hold_position():
+    b = SafetyBoundary(limits(), settings())
+    assert not b.plan(0.099, cmd([1.0, 1.0]), 0.0, [0, 0], [0, 0]).watchdog
+    p = b.plan(0.11, cmd([1.0, 1.0]), 0.0, [0, 0], [0, 0])
+    assert p.watchdog and (p.kind, p.values) == ("velocity", [0.0, 0.0]) and "watchdog" in p.message
+    p = b.plan(0.11, cmd([1.0, 1.0], mode=T), 0.0, [0, 0], [0, 0])
+    assert p.watchdog and (p.kind, p.values) == ("current", [0.0, 0.0])
+    p = b.plan(0.11, cmd([0.5, 0.5], mode=POS), 0.0, [0.2, 0.1], [0, 0])
+    assert p.watchdog and (p.kind, p.values) == ("ramp", [0.2, 0.1])
+
+
+def test_limits_from_config_apply_margin_and_scale():
+    r = load_rig("powercube7")
+    s = Settings(joint_limit_margin_deg=2.0, velocity_scale=0.5)
+    lim = JointLimits.from_joint(r.joints[0], s)
+    assert lim.hi == pytest.approx(math.radians(158)) and lim.lo == pytest.approx(math.radians(-158))
+    assert lim.max_velocity == pytest.approx(2.618 / 2)

@@ -1,0 +1,174 @@
+"""The CAN side of the simulator: emulated PowerCube modules on a python-can bus.
+
+    bus = arm_bridge.canbus.open_bus("sim_arm", interface, channel)
+    modules = [EmulatedModule(j, watchdog_timeout=0.1) for j in rig.joints]
+    mbus = ModuleBus(bus, modules, bitrate=1_000_000)   # bitrate=None: no bandwidth model
+    mbus.start()                       # receive thread; or call mbus.poll(timeout) yourself
+    ... physics loop:
+        with mbus.lock:                # the thread calls module.handle() under this lock
+            drives = [m.drive for m in modules]
+        step physics
+        with mbus.lock:
+            for m, q, qd in ...: m.update(t, q, qd)
+    mbus.stop(); bus.shutdown()
+
+Frames not addressed to a host→module id (0x0C1..0x0DF, 0x0E1..0x0FF, 0x100)
+are ignored: udp_multicast delivers every bus's own frames back to it, so the
+modules' replies come back here too. With `bitrate`, every frame occupies the
+modelled bus for `canbus.frame_bits(dlc) / bitrate` s: a request is handled
+when its transmission would be complete and its reply is sent when the
+modelled bus has carried it, so the cycle rate a host achieves is one a real
+500 kbit/s or 1 Mbit/s PowerCube bus could carry.
+"""
+from __future__ import annotations
+
+import heapq
+import itertools
+import threading
+import time
+from collections import Counter
+
+import can
+
+from arm_bridge import codec as c
+from arm_bridge.canbus import frame_bits
+
+
+def is_host_frame(arbitration_id: int) -> bool:
+    return (arbitration_id == c.ID_ALL
+            or c.ID_GET + c.MIN_MODULE <= arbitration_id <= c.ID_GET + c.MAX_MODULE
+            or c.ID_SET + c.MIN_MODULE <= arbitration_id <= c.ID_SET + c.MAX_MODULE)
+
+
+class ModuleBus:
+    def __init__(self, bus: can.BusABC, modules: list, bitrate: int | None = None,
+                 clock=time.monotonic):
+        ids = [m.module_id for m in modules]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"duplicate module ids {ids}")
+        self.bus = bus
+        self.modules = {m.module_id: m for m in modules}
+        self.bitrate = bitrate
+        self.clock = clock
+        self.lock = threading.RLock()
+        self.rx = 0                  # host frames handled
+        self.tx = 0                  # replies sent
+        self.ignored = 0             # own echoes, other ids, other modules
+        self.malformed: Counter[str] = Counter()   # by DecodeError class name
+        self.send_errors = 0
+        self.last_error = ""
+        self.bus_busy_until = 0.0    # bandwidth model
+        self.bus_time = 0.0          # seconds of modelled bus occupancy
+        self._due: list = []         # heap of (send time, n, can.Message)
+        self._n = itertools.count()
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+
+    # ------------------------------------------------------------ loop
+    def poll(self, timeout: float = 0.0) -> int:
+        """Handle frames arriving within `timeout` s and send due replies; returns frames handled."""
+        end = self.clock() + timeout
+        handled = 0
+        while True:
+            self._send_due()
+            now = self.clock()
+            wait = end - now
+            if self._due:
+                wait = min(wait, self._due[0][0] - now)
+            msg = self.bus.recv(timeout=max(0.0, wait))
+            if msg is not None:
+                handled += self.dispatch(msg)
+            elif self.clock() >= end:
+                self._send_due()
+                return handled
+
+    def dispatch(self, msg: can.Message) -> int:
+        """Handle one received frame (replies queued or sent); returns 1 if handled."""
+        if msg.is_error_frame or msg.is_remote_frame or not is_host_frame(msg.arbitration_id):
+            self.ignored += 1
+            return 0
+        now = self.clock()
+        ready = self._occupy(now, msg.dlc)
+        if msg.arbitration_id == c.ID_ALL:
+            try:
+                c.decode_request(msg)
+            except c.DecodeError as exc:
+                return self._malformed(exc)
+            targets = list(self.modules.values())
+        else:
+            mid = msg.arbitration_id & 0x1F
+            if mid not in self.modules:
+                self.ignored += 1
+                return 0
+            targets = [self.modules[mid]]
+        replies = []
+        with self.lock:
+            for module in targets:
+                try:
+                    replies += module.handle(msg, ready)
+                except c.DecodeError as exc:
+                    return self._malformed(exc)
+        self.rx += 1
+        for reply in replies:
+            when = self._occupy(ready, reply.dlc)
+            if self.bitrate:
+                heapq.heappush(self._due, (when, next(self._n), reply))
+            else:
+                self._send(reply)
+        self._send_due()
+        return 1
+
+    def _occupy(self, now: float, dlc: int) -> float:
+        """Bandwidth model: when a frame starting no earlier than `now` has been carried."""
+        if not self.bitrate:
+            return now
+        duration = frame_bits(dlc) / self.bitrate
+        self.bus_busy_until = max(self.bus_busy_until, now) + duration
+        self.bus_time += duration
+        return self.bus_busy_until
+
+    def _send_due(self) -> None:
+        now = self.clock()
+        while self._due and self._due[0][0] <= now:
+            self._send(heapq.heappop(self._due)[2])
+
+    def _send(self, msg: can.Message) -> None:
+        try:
+            self.bus.send(msg)
+            self.tx += 1
+        except can.CanError as exc:
+            self.send_errors += 1
+            self.last_error = f"send failed: {exc}"
+
+    def _malformed(self, exc: c.DecodeError) -> int:
+        self.malformed[type(exc).__name__] += 1
+        self.last_error = str(exc)
+        return 0
+
+    # ------------------------------------------------------------ thread
+    def start(self) -> None:
+        """Serve the bus from a daemon thread until stop()."""
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="module-bus", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.poll(0.02)
+            except can.CanError as exc:  # one bad datagram must not kill the modules
+                self.malformed["CanError"] += 1
+                self.last_error = str(exc)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+    def counters(self) -> dict[str, int]:
+        """For PROCESS_STATUS."""
+        out = {"can_rx": self.rx, "can_tx": self.tx, "can_ignored": self.ignored,
+               "can_send_errors": self.send_errors}
+        out.update({f"can_malformed_{k}": v for k, v in self.malformed.items()})
+        return out
