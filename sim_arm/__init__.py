@@ -1,0 +1,1 @@
+"""sim_arm: pybullet simulation of the rig below the CAN bus and the cameras."""

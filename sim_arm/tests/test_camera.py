@@ -1,0 +1,155 @@
+"""Rendered cameras agree with the camera model: the LED centroid in the
+image is Camera.project of the LED centre within 0.2 px."""
+import numpy as np
+import pytest
+from pybullet_utils.bullet_client import BulletClient
+import pybullet
+
+from sim_arm.camera_render import CameraRenderer, SensorEffects, projection_matrix, to_gray, view_matrix
+from sim_arm.tests.sampling import in_workspace, random_joints
+from sim_arm.urdf import target_urdf
+from sim_arm.world import World, _load_urdf_text
+
+TOLERANCE_PX = 0.2
+
+
+def red_weight(rgb):
+    rgb = rgb.astype(float)
+    return np.clip(rgb[..., 0] - np.maximum(rgb[..., 1], rgb[..., 2]), 0, None)
+
+
+def green_weight(rgb):
+    rgb = rgb.astype(float)
+    return np.clip(rgb[..., 1] - np.maximum(rgb[..., 0], rgb[..., 2]), 0, None)
+
+
+def centroid(weight):
+    v, u = np.mgrid[0:weight.shape[0], 0:weight.shape[1]]
+    total = weight.sum()
+    return np.array([(weight * u).sum() / total, (weight * v).sum() / total]), total
+
+
+class LedAlone:
+    """The LED sphere alone in an empty scene: its rendered weight tells
+    whether the arm hides part of the LED in the full scene."""
+
+    def __init__(self, camera, radius, rgba):
+        self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        self.body = _load_urdf_text(self.client, target_urdf(radius, rgba), useFixedBase=True)
+        self.renderer = CameraRenderer(self.client, camera)
+
+    def weight(self, point, radius, weight_fn):
+        self.client.resetBasePositionAndOrientation(self.body, [float(x) for x in point], [0, 0, 0, 1])
+        return weight_fn(self.renderer.render_rgb([(point, radius)])).sum()
+
+
+def check_led_projection(rig, world, configs_wanted, rng, weight_fn=red_weight, margin=10):
+    radius = rig.robot.led_radius
+    rgba = [c / 255 for c in rig.leds["end_effector"]["color"]] + [1]
+    renderers = [CameraRenderer(world.client, cam) for cam in rig.cameras]
+    alone = [LedAlone(cam, radius, rgba) for cam in rig.cameras]
+    errors, occluded, tried = [], 0, 0
+    while len(errors) < configs_wanted * len(rig.cameras):
+        q = random_joints(rig, rng)
+        tip = rig.robot.tip(q)
+        if rig.workspace and not in_workspace(rig, tip):
+            continue
+        if not all(cam.in_image(cam.project(tip), margin) for cam in rig.cameras):
+            continue
+        tried += 1
+        assert tried < 3 * configs_wanted, "too few usable configurations"
+        world.set_joint_positions(q)
+        images = [r.render_rgb([(tip, radius)]) for r in renderers]
+        weights = [weight_fn(img) for img in images]
+        if any(w.sum() < 0.97 * a.weight(tip, radius, weight_fn) for w, a in zip(weights, alone)):
+            occluded += 1       # the arm hides part of the LED from a camera
+            continue
+        for w, cam in zip(weights, rig.cameras):
+            c, _ = centroid(w)
+            errors.append(np.linalg.norm(c - cam.project(tip)))
+    for a in alone:
+        a.client.disconnect()
+    return np.array(errors), occluded
+
+
+def test_led_centroid_is_model_projection_powercube7(powercube7):
+    world = World(powercube7)
+    errors, occluded = check_led_projection(powercube7, world, 50, np.random.default_rng(11))
+    world.close()
+    assert errors.max() < TOLERANCE_PX, f"max {errors.max():.3f} px, median {np.median(errors):.3f}"
+    assert occluded < 25     # the arm rarely hides its own LED (out of 50 + occluded)
+    print(f"powercube7: {len(errors)} LED images, max {errors.max():.3f} px, "
+          f"median {np.median(errors):.3f} px, {occluded} occluded configurations skipped")
+
+
+def test_led_centroid_is_model_projection_vertical2(vertical2):
+    world = World(vertical2)
+    errors, occluded = check_led_projection(vertical2, world, 50, np.random.default_rng(12))
+    world.close()
+    assert errors.max() < TOLERANCE_PX, f"max {errors.max():.3f} px, median {np.median(errors):.3f}"
+    assert occluded == 0     # link visuals lie behind the LED plane
+
+
+def test_target_led_centroid_is_model_projection(powercube7):
+    world = World(powercube7)
+    world.set_joint_positions(np.zeros(7))   # arm straight up, out of the workspace views
+    radius = float(powercube7.leds["target"]["radius"])
+    renderers = [CameraRenderer(world.client, cam) for cam in powercube7.cameras]
+    rng = np.random.default_rng(13)
+    for _ in range(20):
+        p = np.array([rng.uniform(*powercube7.workspace[a]) for a in "xyz"])
+        world.set_target(p)
+        for r, cam in zip(renderers, powercube7.cameras):
+            c, total = centroid(green_weight(r.render_rgb([(p, radius)])))
+            assert total > 0
+            assert np.linalg.norm(c - cam.project(p)) < TOLERANCE_PX
+    world.close()
+
+
+def test_hidden_led_is_dark(powercube7):
+    world = World(powercube7)
+    renderer = CameraRenderer(world.client, powercube7.cameras[0])
+    tip = powercube7.robot.tip(powercube7.robot.home)
+    assert red_weight(renderer.render_rgb([(tip, 0.012)])).sum() > 0
+    world.set_led_hidden(True)
+    assert red_weight(renderer.render_rgb([(tip, 0.012)])).sum() == 0
+    world.set_led_hidden(False)
+    assert red_weight(renderer.render_rgb([(tip, 0.012)])).sum() > 0
+    world.close()
+
+
+@pytest.mark.parametrize("scale", [1, 4])
+def test_matrices_map_points_to_tinyrenderer_samples(powercube7, scale):
+    """Window coordinates of the GL matrices are the model pixel (at the
+    renderer's sample point: column i at x = i, row r at y = H - 1 - r)."""
+    cam = powercube7.cameras[0]
+    view = np.array(view_matrix(cam)).reshape(4, 4, order="F")
+    proj = np.array(projection_matrix(cam, scale=scale)).reshape(4, 4, order="F")
+    rng = np.random.default_rng(14)
+    for _ in range(20):
+        p = np.array([rng.uniform(*powercube7.workspace[a]) for a in "xyz"])
+        clip = proj @ view @ np.append(p, 1.0)
+        ndc = clip[:3] / clip[3]
+        w, h = cam.width * scale, cam.height * scale
+        col, row = (ndc[0] + 1) / 2 * w, h - 1 - (ndc[1] + 1) / 2 * h
+        u, v = cam.project(p)
+        assert col == pytest.approx(scale * (u + 0.5) - 0.5, abs=1e-9)
+        assert row == pytest.approx(scale * (v + 0.5) - 0.5, abs=1e-9)
+        assert -1 < ndc[2] < 1
+
+
+def test_sensor_effects(vertical2):
+    world = World(vertical2)
+    cam = vertical2.cameras[0]
+    tip = vertical2.robot.tip(world.joint_state()[0])
+    clean = CameraRenderer(world.client, cam).render_rgb([(tip, 0.008)])
+    noisy = CameraRenderer(world.client, cam, effects=SensorEffects(noise_sigma=5.0)).render_rgb([(tip, 0.008)])
+    blurred = CameraRenderer(world.client, cam, effects=SensorEffects(blur_sigma=1.0)).render_rgb([(tip, 0.008)])
+    dark = CameraRenderer(world.client, cam, effects=SensorEffects(exposure=0.5)).render_rgb([(tip, 0.008)])
+    diff = noisy.astype(float) - clean
+    assert 3.0 < diff[clean[..., 1] < 200].std() < 7.0
+    assert red_weight(blurred).max() < red_weight(clean).max()
+    assert np.linalg.norm(centroid(red_weight(blurred))[0] - cam.project(tip)) < TOLERANCE_PX
+    assert dark.max() <= 128
+    assert to_gray(clean).shape == clean.shape[:2]
+    world.close()
