@@ -17,6 +17,7 @@ powercube7:
   bus_bandwidth_model: true   # model the CAN bitrate (config/transport.yaml can.bitrate)
   initial_deg: null           # null: robot.home_deg
   spot_supersample: 4         # LED windows rendered at this factor (anti-aliasing)
+  backdrop: [20, 20, 20]      # colour behind the scene (a dark lab curtain), RGB
   render_process: true        # render in a child process (keeps the CAN replies prompt)
   sensor:                     # optional image effects, all off by default
     noise_sigma: 0.0          # Gaussian noise, grey levels
@@ -38,6 +39,7 @@ vertical2:
   initial_px: [80, 15]
   initial_deg: null
   spot_supersample: 4
+  backdrop: [20, 20, 20]
   render_process: true
   sensor:
     noise_sigma: 0.0

@@ -6,6 +6,8 @@ defaults: &defaults
   coarse_step: 2            # px; ≤ the smallest LED radius in the image
   roi_margin: 3             # px around a candidate's coarse bounding box
   max_candidates: 32        # per LED and image; more = clutter, LED invalid
+  separate_classes: true    # each LED's score is blind to the other LED's colour (R−B, G−B):
+                            # the virtual target, added as light, never biases the end effector
   max_pair_dt_s: null       # null: half the camera frame period
   triangulate: true         # monitoring only (ee_xyz, target_xyz)
   led_defaults: &led_defaults

@@ -117,8 +117,9 @@ class CameraRenderer:
 
     def __init__(self, client, camera, supersample: int = 1, spot_supersample: int = 4,
                  effects: SensorEffects | None = None, seed: int = 0,
-                 near: float = 0.05, far: float = 10.0):
+                 near: float = 0.05, far: float = 10.0, backdrop=(20, 20, 20)):
         self.client, self.camera = client, camera
+        self.backdrop = np.asarray(backdrop, dtype=np.uint8)
         self.supersample = max(1, int(supersample))
         self.spot_supersample = max(1, int(spot_supersample))
         self.effects = effects or SensorEffects()
@@ -130,12 +131,12 @@ class CameraRenderer:
     def _render(self, camera, projection, scale: int) -> np.ndarray:
         c = self.client
         w, h = camera.width * scale, camera.height * scale
-        _, _, pixels, _, _ = c.getCameraImage(
+        _, _, pixels, _, mask = c.getCameraImage(
             w, h, viewMatrix=self.view, projectionMatrix=projection,
             renderer=c.ER_TINY_RENDERER, shadow=0,
-            lightAmbientCoeff=1.0, lightDiffuseCoeff=0.0, lightSpecularCoeff=0.0,
-            flags=c.ER_NO_SEGMENTATION_MASK)
-        rgb = np.asarray(pixels, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
+            lightAmbientCoeff=1.0, lightDiffuseCoeff=0.0, lightSpecularCoeff=0.0)
+        rgb = np.asarray(pixels, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
+        rgb[np.asarray(mask).reshape(h, w) < 0] = self.backdrop   # a dark lab backdrop, not white
         if scale > 1:
             rgb = np.rint(rgb.reshape(camera.height, scale, camera.width, scale, 3)
                           .mean(axis=(1, 3))).astype(np.uint8)
@@ -153,9 +154,30 @@ class CameraRenderer:
         u1, v1 = min(cam.width, int(round(u)) + r + 1), min(cam.height, int(round(v)) + r + 1)
         return (u0, v0, u1, v1) if u0 < u1 and v0 < v1 else None
 
-    def render_rgb(self, spots=()) -> np.ndarray:
+    def add_light(self, rgb: np.ndarray, point, radius: float, color, n: int = 8) -> None:
+        """Adds the light of a sphere (a virtual LED) to the image: its disk of
+        radius f·r/z around the model projection of its centre, anti-aliased by
+        n×n supersampling, times its colour. (A sphere's image is an ellipse whose
+        centre lies within ~1e-3 px of that projection at the rig's distances.)"""
+        window = self.spot_window(point, radius)
+        if window is None:
+            return
+        cam = self.camera
+        u, v = cam.project(point)
+        r_px = radius * 0.5 * (cam.fx + cam.fy) / cam.to_camera(point)[2]
+        u0, v0, u1, v1 = window
+        offsets = (np.arange(n) + 0.5) / n - 0.5
+        xs = (np.arange(u0, u1)[:, None] + offsets[None, :]).ravel()
+        ys = (np.arange(v0, v1)[:, None] + offsets[None, :]).ravel()
+        inside = ((xs[None, :] - u) ** 2 + (ys[:, None] - v) ** 2) <= r_px * r_px
+        coverage = inside.reshape(v1 - v0, n, u1 - u0, n).mean(axis=(1, 3))
+        patch = rgb[v0:v1, u0:u1].astype(float) + coverage[..., None] * np.asarray(color, float)
+        rgb[v0:v1, u0:u1] = np.clip(np.rint(patch), 0, 255).astype(np.uint8)
+
+    def render_rgb(self, spots=(), lights=()) -> np.ndarray:
         """H×W×3 uint8 RGB image, rows top-down (v = 0 first). `spots` is a list of
-        (world centre, radius m) of small bright objects to anti-alias."""
+        (world centre, radius m) of small bright objects to anti-alias; `lights`
+        (world centre, radius m, RGB) of virtual LEDs added as light."""
         cam = self.camera
         rgb = self._render(cam, self.projection, self.supersample)
         k = self.spot_supersample
@@ -168,11 +190,13 @@ class CameraRenderer:
                 sub = dataclasses.replace(cam, width=u1 - u0, height=v1 - v0,
                                           cx=cam.cx - u0, cy=cam.cy - v0)
                 rgb[v0:v1, u0:u1] = self._render(sub, projection_matrix(sub, self.near, self.far, k), k)
+        for point, radius, color in lights:
+            self.add_light(rgb, point, radius, color)
         if self.effects.active:
             rgb = apply_effects(rgb, self.effects, self.rng)
         return rgb
 
-    def render(self, spots=()) -> np.ndarray:
+    def render(self, spots=(), lights=()) -> np.ndarray:
         """The image in the camera's configured pixel format (H×W×3 or H×W)."""
-        rgb = self.render_rgb(spots)
+        rgb = self.render_rgb(spots, lights)
         return to_gray(rgb) if self.camera.pixel_format == "GRAY8" else rgb

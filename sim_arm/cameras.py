@@ -29,7 +29,10 @@ class Snapshot:
 class CameraSet:
     def __init__(self, rig, world, settings):
         self.rig, self.world = rig, world
+        self.target_color = [float(c) for c in rig.leds.get("target", {}).get("color", [0, 200, 0])]
+        self.target_radius = float(rig.leds.get("target", {}).get("radius", 0.012))
         self.renderers = [CameraRenderer(world.client, cam, spot_supersample=settings.spot_supersample,
+                                         backdrop=settings.backdrop,
                                          effects=settings.sensor, seed=settings.seed + i)
                           for i, cam in enumerate(rig.cameras)]
         self.image_seq = [0] * len(rig.cameras)
@@ -44,18 +47,19 @@ class CameraSet:
         self.world.set_led_hidden(not snap.led_visible)
 
     def spots(self, q, led_visible: bool):
-        out = []
-        if led_visible:
-            out.append((self.rig.robot.tip(q), self.rig.robot.led_radius))
+        return [(self.rig.robot.tip(q), self.rig.robot.led_radius)] if led_visible else []
+
+    def lights(self):
+        """The virtual target, added to the image as light."""
         target = self.world.target_position
-        if self.world.target_body is not None and np.all(np.isfinite(target)):
-            out.append((target, float(self.rig.leds["target"].get("radius", 0.012))))
-        return out
+        if self.world.has_target and np.all(np.isfinite(target)):
+            return [(target, self.target_radius, self.target_color)]
+        return []
 
     def render(self, i: int, utime: int, q, led_visible: bool) -> "rigtypes.image_t":
         self.world.set_led_hidden(not led_visible)
         t0 = time.perf_counter()
-        img = self.renderers[i].render(self.spots(q, led_visible))
+        img = self.renderers[i].render(self.spots(q, led_visible), self.lights())
         self.render_seconds[i] += time.perf_counter() - t0
         self.frames[i] += 1
         msg = rigtypes.image_t()

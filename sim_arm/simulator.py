@@ -44,6 +44,7 @@ class SimSettings:
     initial_deg: list | None = None
     initial_px: list | None = None
     spot_supersample: int = 4
+    backdrop: list = field(default_factory=lambda: [20, 20, 20])
     render_process: bool = True
     sensor: SensorEffects = field(default_factory=SensorEffects)
     seed: int = 0
@@ -215,7 +216,7 @@ class Simulator:
 
     def snapshot(self, cameras: list[int], utime: int) -> Snapshot:
         """The state a render worker needs to draw these cameras now."""
-        target = self.world.target_position if self.world.target_body is not None else np.full(3, np.nan)
+        target = self.world.target_position if self.world.has_target else np.full(3, np.nan)
         return Snapshot(cameras=list(cameras), utime=utime, q=[float(x) for x in self.q],
                         target=[float(x) for x in target], led_visible=self.led_visible())
 
@@ -229,7 +230,7 @@ class Simulator:
         msg.velocity = [float(x) for x in self.qd]
         tip = self.tip()
         msg.tip = [float(x) for x in tip]
-        target = self.target_world if self.world.target_body is None else self.world.target_position
+        target = self.world.target_position if self.world.has_target else self.target_world
         msg.target = [float(x) for x in target]
         ee, tg = [], []
         for k, cam in enumerate(self.rig.cameras):

@@ -157,25 +157,17 @@ def vertical2_urdf(robot: Vertical2, led_rgba, link_width: float = 0.02,
     return Model(urdf="\n".join(parts), joint_indices=(0, 1), led_link=2)
 
 
-def target_urdf(radius: float, rgba) -> str:
-    """A static, collision-free sphere: the target LED."""
-    return ('<?xml version="1.0"?><robot name="target">'
-            + _led_link("target", radius, rgba).replace("1e-06", "0.0") + "</robot>")
+def sphere_urdf(radius: float, rgba) -> str:
+    """A static, collision-free sphere (an LED alone, for rendering checks)."""
+    return ('<?xml version="1.0"?><robot name="sphere">'
+            + _led_link("sphere", radius, rgba).replace("1e-06", "0.0") + "</robot>")
 
 
 def robot_model(rig) -> Model:
     """The URDF of a loaded rig (rigcommon.config.Rig)."""
-    led_rgba = _rgba(rig.leds.get("end_effector", {}).get("color", [255, 40, 40]))
+    led_rgba = _rgba(rig.leds.get("end_effector", {}).get("color", [200, 0, 0]))
     if isinstance(rig.robot, PowerCube7):
         return powercube7_urdf(rig.robot, led_rgba)
     if isinstance(rig.robot, Vertical2):
         return vertical2_urdf(rig.robot, led_rgba)
     raise TypeError(f"no URDF for robot {type(rig.robot).__name__}")
-
-
-def target_model(rig) -> str | None:
-    """Target LED URDF, or None when the rig has no task-space target LED."""
-    target = rig.leds.get("target")
-    if target is None:
-        return None
-    return target_urdf(float(target.get("radius", 0.012)), _rgba(target.get("color", [40, 255, 40])))

@@ -1,4 +1,4 @@
-"""The pybullet world: the robot from sim_arm.urdf, the target LED, physics.
+"""The pybullet world: the robot from sim_arm.urdf, the (virtual) target, physics.
 
 Settings that make pybullet's multibody match the config dynamics exactly
 (see sim_arm/tests/test_physics.py):
@@ -22,7 +22,7 @@ from pybullet_utils.bullet_client import BulletClient
 
 from rigcommon.kinematics import PowerCube7
 
-from .urdf import LINK_RGBA, robot_model, target_model
+from .urdf import LINK_RGBA, robot_model
 
 VELOCITY, TORQUE = "velocity", "torque"
 
@@ -38,7 +38,7 @@ def _load_urdf_text(client: BulletClient, text: str, **kwargs) -> int:
 
 
 class World:
-    """One pybullet client holding the robot and (if the rig has one) the target LED."""
+    """One pybullet client holding the robot; the target LED's position (if the rig has one)."""
 
     def __init__(self, rig, time_step: float = 1e-3, gui: bool = False,
                  velocity_motor_torque: list[float] | None = None, gravity: bool = True,
@@ -65,13 +65,10 @@ class World:
                                      else [j.torque_constant * j.max_current for j in rig.joints], float)
         self._led_rgba = None
         self.led_hidden = False
-        self.target_body = None
+        # The target is virtual: no body, its light is added to the images
+        # (sim_arm.cameras), so it never hides nor is hidden by the arm or its LED.
+        self.has_target = isinstance(rig.robot, PowerCube7)
         self.target_position = np.full(3, np.nan)
-        text = target_model(rig) if isinstance(rig.robot, PowerCube7) else None
-        if text is not None:
-            self.target_body = _load_urdf_text(c, text, useFixedBase=True)
-            self.set_target([0.0, 0.0, -10.0])   # parked out of sight until a TARGET arrives
-            self.target_position = np.full(3, np.nan)
         self.sim_time = 0.0
         if initial_q is None:
             initial_q = getattr(rig.robot, "home", np.zeros(self.n))[: self.n]
@@ -135,10 +132,9 @@ class World:
 
     # --- scene ---------------------------------------------------------------
     def set_target(self, xyz) -> None:
-        if self.target_body is None:
+        if not self.has_target:
             return
         self.target_position = np.asarray(xyz, dtype=float)
-        self.client.resetBasePositionAndOrientation(self.target_body, [float(x) for x in xyz], [0, 0, 0, 1])
 
     def set_led_hidden(self, hidden: bool) -> None:
         """Fault injection: the LED goes dark (drawn in the link colour)."""

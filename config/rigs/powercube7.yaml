@@ -67,10 +67,13 @@ cameras:
     distortion: [0, 0, 0, 0, 0]
     extrinsics: {position: [0.9, 3.0, 0.6], look_at: [0.0, 0.55, 0.115], up: [0, 0, 1]}
 
-# The LEDs as the tracker sees them: RGB colour and brightness classes.
+# The LEDs: pure red end effector, pure green target. The target is virtual
+# (light added to the images, never hidden): at convergence the two overlap,
+# and the tracker's class-separated scores (R − B, G − B) measure both exactly.
+# No channel can clip on the 20-grey backdrop (200 + 20 < 255).
 leds:
-  end_effector: {color: [255, 40, 40]}
-  target: {color: [40, 255, 40], radius: 0.012}
+  end_effector: {color: [200, 0, 0]}
+  target: {color: [0, 200, 0], radius: 0.012}
 
 # Section 7 of seed 1.
 tasks:

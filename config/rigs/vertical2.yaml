@@ -50,7 +50,7 @@ image_frame:
   rotation: [[1, 0], [0, 1]]
 
 leds:
-  end_effector: {color: [255, 40, 40]}
+  end_effector: {color: [200, 0, 0]}
 
 tasks:
   square-x:

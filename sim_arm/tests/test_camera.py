@@ -7,7 +7,7 @@ import pybullet
 
 from sim_arm.camera_render import CameraRenderer, SensorEffects, projection_matrix, to_gray, view_matrix
 from sim_arm.tests.sampling import in_workspace, random_joints
-from sim_arm.urdf import target_urdf
+from sim_arm.urdf import sphere_urdf
 from sim_arm.world import World, _load_urdf_text
 
 TOLERANCE_PX = 0.2
@@ -35,7 +35,7 @@ class LedAlone:
 
     def __init__(self, camera, radius, rgba):
         self.client = BulletClient(connection_mode=pybullet.DIRECT)
-        self.body = _load_urdf_text(self.client, target_urdf(radius, rgba), useFixedBase=True)
+        self.body = _load_urdf_text(self.client, sphere_urdf(radius, rgba), useFixedBase=True)
         self.renderer = CameraRenderer(self.client, camera)
 
     def weight(self, point, radius, weight_fn):
@@ -94,15 +94,36 @@ def test_target_led_centroid_is_model_projection(powercube7):
     world = World(powercube7)
     world.set_joint_positions(np.zeros(7))   # arm straight up, out of the workspace views
     radius = float(powercube7.leds["target"]["radius"])
+    color = powercube7.leds["target"]["color"]
     renderers = [CameraRenderer(world.client, cam) for cam in powercube7.cameras]
     rng = np.random.default_rng(13)
     for _ in range(20):
         p = np.array([rng.uniform(*powercube7.workspace[a]) for a in "xyz"])
-        world.set_target(p)
         for r, cam in zip(renderers, powercube7.cameras):
-            c, total = centroid(green_weight(r.render_rgb([(p, radius)])))
+            c, total = centroid(green_weight(r.render_rgb([], [(p, radius, color)])))
             assert total > 0
             assert np.linalg.norm(c - cam.project(p)) < TOLERANCE_PX
+    world.close()
+
+
+def test_virtual_target_over_the_led_leaves_both_measurable(powercube7):
+    """At convergence the target lies on the end-effector LED: it is added as
+    light, so the LED's R − B image is unchanged and the target's G − B image
+    is its own disk."""
+    world = World(powercube7)
+    q = powercube7.robot.home
+    tip = powercube7.robot.tip(q)
+    world.set_joint_positions(q)
+    r_led, r_target = powercube7.robot.led_radius, float(powercube7.leds["target"]["radius"])
+    color = powercube7.leds["target"]["color"]
+    for cam in powercube7.cameras:
+        renderer = CameraRenderer(world.client, cam)
+        alone = renderer.render_rgb([(tip, r_led)]).astype(float)
+        target = tip + np.array([0.004, 0.0, 0.003])
+        both = renderer.render_rgb([(tip, r_led)], [(target, r_target, color)]).astype(float)
+        assert np.array_equal(both[..., 0] - both[..., 2], alone[..., 0] - alone[..., 2])
+        c, _ = centroid(np.clip(both[..., 1] - both[..., 2], 0, None))
+        assert np.linalg.norm(c - cam.project(target)) < 0.05
     world.close()
 
 

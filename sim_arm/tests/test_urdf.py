@@ -7,7 +7,7 @@ import pytest
 
 from rigcommon.config import REPO_ROOT
 from sim_arm.tests.sampling import random_joints
-from sim_arm.urdf import robot_model, target_model
+from sim_arm.urdf import robot_model
 from sim_arm.world import World, link_frames_from_model
 
 VECTORS = json.loads((REPO_ROOT / "tests" / "vectors" / "kinematics.json").read_text())
@@ -35,7 +35,6 @@ def test_urdf_is_well_formed_and_uses_config(powercube7, vertical2):
     inertia = [float(link.find("inertial/inertia").get("iyy")) for link in root.findall("link")
                if link.get("name").startswith("link")]
     assert inertia == list(vertical2.robot.inertias)
-    assert target_model(vertical2) is None and target_model(powercube7) is not None
 
 
 def test_tip_equals_kinematics_to_1e_9(rig_world):

@@ -55,15 +55,48 @@ bool view_is_consistent(const ImageView& image) {
   return bpp != 0 && image.stride >= image.width * bpp;
 }
 
+// Makes each coloured class's direction orthogonal to the other classes'
+// chroma too, so that light of one LED scores 0 for the others: where the
+// (additively rendered, virtual) target lies over the end-effector LED both
+// centres stay unbiased. With red and green LEDs this gives R − B and G − B.
+void separate_classes(std::vector<std::array<double, 3>>& dirs, const std::vector<LedClassConfig>& classes) {
+  std::vector<std::array<double, 3>> chroma(dirs.size());
+  std::vector<bool> coloured(dirs.size());
+  for (size_t k = 0; k < dirs.size(); ++k) {
+    double full;
+    rgb_direction(classes[k].color, chroma[k], full);
+    coloured[k] = !(chroma[k][0] == chroma[k][1] && chroma[k][1] == chroma[k][2]);
+  }
+  for (size_t k = 0; k < dirs.size(); ++k) {
+    if (!coloured[k]) continue;
+    std::array<double, 3> d = chroma[k];
+    for (size_t j = 0; j < dirs.size(); ++j) {
+      if (j == k || !coloured[j]) continue;
+      const double dot = d[0] * chroma[j][0] + d[1] * chroma[j][1] + d[2] * chroma[j][2];
+      for (int i = 0; i < 3; ++i) d[i] -= dot * chroma[j][i];
+    }
+    const double norm = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    if (norm > 0.2) dirs[k] = {d[0] / norm, d[1] / norm, d[2] / norm};
+  }
+}
+
 Detector::Detector(DetectorConfig config) : config_(std::move(config)) {
   config_.coarse_step = std::max(1, config_.coarse_step);
   config_.max_candidates = std::max(1, config_.max_candidates);
-  for (const auto& cc : config_.classes) {
+  std::vector<std::array<double, 3>> dirs(config_.classes.size());
+  for (size_t k = 0; k < dirs.size(); ++k) {
+    double full;
+    rgb_direction(config_.classes[k].color, dirs[k], full);
+  }
+  if (config_.separate_classes) separate_classes(dirs, config_.classes);
+  for (size_t k = 0; k < config_.classes.size(); ++k) {
+    const auto& cc = config_.classes[k];
     for (int mode = 0; mode < 2; ++mode) {
       ClassScore cs{};
       double full = 0;
       if (mode == 0) {
-        rgb_direction(cc.color, cs.weight_f, full);
+        cs.weight_f = dirs[k];
+        full = dirs[k][0] * cc.color[0] + dirs[k][1] * cc.color[1] + dirs[k][2] * cc.color[2];
       } else {
         cs.weight_f = {1.0, 0.0, 0.0};
         full = cc.gray_level;

@@ -72,6 +72,7 @@ TrackerConfig tracker_config(const rig::Rig& rig, const YAML::Node& vision) {
   tc.detector.coarse_step = get_or(vision, "coarse_step", tc.detector.coarse_step);
   tc.detector.roi_margin = get_or(vision, "roi_margin", tc.detector.roi_margin);
   tc.detector.max_candidates = get_or(vision, "max_candidates", tc.detector.max_candidates);
+  tc.detector.separate_classes = get_or(vision, "separate_classes", tc.detector.separate_classes);
   if (tc.detector.coarse_step < 1 || tc.detector.coarse_step > 8 || tc.detector.roi_margin < 1 ||
       tc.detector.max_candidates < 1)
     throw rig::ConfigError("vision.yaml: coarse_step 1..8, roi_margin >= 1, max_candidates >= 1");

@@ -54,6 +54,15 @@ struct Canvas {
         for (int ch = 0; ch < channels; ++ch) p[ch] = (1 - c) * p[ch] + c * d.color[ch];
       }
   }
+  // Light added on top (the simulator's virtual target), anti-aliased like draw().
+  void add(const Disk& d, int n = 32) {
+    for (int y = std::max(0, static_cast<int>(d.v - d.radius - 1)); y <= std::min(height - 1, static_cast<int>(d.v + d.radius + 2)); ++y)
+      for (int x = std::max(0, static_cast<int>(d.u - d.radius - 1)); x <= std::min(width - 1, static_cast<int>(d.u + d.radius + 2)); ++x) {
+        const double c = coverage(d, x, y, n);
+        double* p = &pixels[(static_cast<std::size_t>(y) * width + x) * channels];
+        for (int ch = 0; ch < channels; ++ch) p[ch] += c * d.color[ch];
+      }
+  }
   // Flat-colour rectangle (an occluder), hard-edged.
   void fill_rect(int x0, int y0, int x1, int y1, std::array<double, 3> color) {
     for (int y = std::max(0, y0); y <= std::min(height - 1, y1); ++y)

@@ -98,6 +98,43 @@ TEST(DetectorClasses, RedAndGreenAreNotConfused) {
   EXPECT_NEAR(out[1].v, 60.7, 0.05);
 }
 
+// The rig's LEDs (config/rigs: red 200,0,0 and a virtual green target added
+// as light) at convergence lie on top of each other: both centres must stay
+// exact, which the class-separated scores (R − B, G − B) give.
+TEST(DetectorClasses, OverlappingEndEffectorAndAdditiveTargetStayUnbiased) {
+  DetectorConfig cfg = two_led_config();
+  cfg.classes[0].color = {200, 0, 0};
+  cfg.classes[1].color = {0, 200, 0};
+  Detector det(cfg);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> pos(60, 260), offset(-3, 3), radius(2.5, 5.0);
+  double worst = 0, sum = 0;
+  for (int t = 0; t < 100; ++t) {
+    Canvas c(320, 240, 3, {20, 20, 20});
+    Disk ee{pos(rng), pos(rng) - 40, radius(rng), {200, 0, 0}};
+    Disk tg{ee.u + offset(rng), ee.v + offset(rng), radius(rng), {0, 200, 0}};
+    c.draw(ee);
+    c.add(tg);
+    const auto bytes = c.quantize(0.0, t);
+    const auto out = det.detect(c.view(bytes));
+    ASSERT_TRUE(out[0].valid && out[1].valid) << "trial " << t;
+    const double e_ee = std::hypot(out[0].u - ee.u, out[0].v - ee.v), e_tg = std::hypot(out[1].u - tg.u, out[1].v - tg.v);
+    worst = std::max({worst, e_ee, e_tg});
+    sum += e_ee + e_tg;
+  }
+  EXPECT_LT(sum / 200, 0.05);   // as accurate as apart (DetectorAccuracy)
+  EXPECT_LT(worst, 0.15);
+  // Without the separation the end effector's centre is pulled by the target.
+  cfg.separate_classes = false;
+  Detector mixed(cfg);
+  Canvas c(320, 240, 3, {20, 20, 20});
+  c.draw(Disk{150.3, 100.6, 3.5, {200, 0, 0}});
+  c.add(Disk{152.8, 100.6, 3.5, {0, 200, 0}});
+  const auto bytes = c.quantize(0.0, 1);
+  const auto out = mixed.detect(c.view(bytes));
+  EXPECT_TRUE(!out[0].valid || std::abs(out[0].u - 150.3) > 0.1);
+}
+
 TEST(DetectorClasses, GreyBackgroundOfAnyBrightnessIsIgnored) {
   Detector det(two_led_config());
   Canvas c(320, 240, 3, kDark);

@@ -49,6 +49,7 @@ struct DetectorConfig {
   int coarse_step = 2;          // coarse grid spacing, px (≤ the smallest LED radius)
   int roi_margin = 3;           // px around the coarse bounding box
   int max_candidates = 32;      // per class and image; more means a cluttered scene: invalid
+  bool separate_classes = true; // score directions blind to the other LEDs (see detector.cpp)
 };
 
 enum class Reason : std::int8_t {
