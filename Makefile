@@ -10,13 +10,15 @@ PYTHON ?= python3
 RIG ?= powercube7
 JOBS ?= $(shell nproc)
 
-.PHONY: setup build test test-python test-cpp run clean help
+.PHONY: setup build test test-python test-cpp run up spy lcm-spy clean help
 
 help:
 	@echo "make run     set up, build, start the rig and run the default scenario"
 	@echo "make test    set up, build and run every test inside a private network namespace"
 	@echo "make setup   install missing system packages and the Python venv (idempotent)"
 	@echo "make build   CMake build of all C++ and of the message types (C++, Python, Java)"
+	@echo "make up      start the rig and keep it running until Ctrl-C (RIG=powercube7|vertical2)"
+	@echo "make spy     terminal monitor of the running rig; make lcm-spy: LCM's own spy (needs a display)"
 
 setup: $(VENV)/.setup-done
 	@tools/setup-system
@@ -44,8 +46,22 @@ test-cpp:
 test-python:
 	$(PY) -m pytest -q
 
+LAW_powercube7 := ksom
+LAW_vertical2 := pd-rbf
+LAW ?= $(LAW_$(RIG))
+
 run: build
-	$(ISOLATE) $(VENV)/bin/rig run --rig $(RIG)
+	$(ISOLATE) $(VENV)/bin/rig run --rig $(RIG) --law $(LAW) $(ARGS)
+
+up: build
+	$(ISOLATE) $(VENV)/bin/rig up --rig $(RIG) --law $(LAW) $(ARGS)
+
+spy:
+	tools/attach $(VENV)/bin/rig spy
+
+lcm-spy:
+	tools/attach env CLASSPATH=$(BUILD)/rig_lcmtypes.jar $(VENV)/bin/lcm-spy \
+	    --lcm-url="$$($(PY) -c 'from rigcommon.config import lcm_url; print(lcm_url())')"
 
 clean:
 	rm -rf $(BUILD)

@@ -10,6 +10,10 @@ from rigcommon.config import ConfigError
 
 # name -> (module, one-line help)
 SUBCOMMANDS = {
+    "run": ("rigtools.launcher", "start the whole rig, run the paper's tasks, print results, write a report"),
+    "up": ("rigtools.launcher_up", "start the whole rig and keep it running until Ctrl-C"),
+    "scenario": ("rigtools.scenario", "run the paper's tasks against a running rig"),
+    "report": ("rigtools.report", "figures and report.md of a run folder or log"),
     "fk": ("rigtools.kinematics_cli", "forward kinematics of a robot: tip position (JSON)"),
     "project": ("rigtools.project_cli", "project a world point into a configured camera (JSON)"),
     "log": ("rigtools.logger", "record LCM traffic to an event log, with metadata and sequence-gap counts"),

@@ -1,0 +1,256 @@
+"""rig run / rig up: start every process in dependency order inside the private
+network namespace, wait for each one's PROCESS_STATUS, run the scenario (run)
+or wait for Ctrl-C (up), then stop everything. If a process dies, stop the
+rest (the bridge first, so the arm halts), say which one and show its last
+output lines, and exit non-zero."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+import lcm
+
+import rig
+from rigcommon.config import REPO_ROOT, channel, lcm_url, load_rig, process_config
+from rigcommon.netns import isolation_problem
+
+from .messages import ChannelStats, read_log
+from .models import ensure_model
+from .procs import ManagedProcess, describe_exit
+from .results import print_results
+from .scenario import Scenario, progress_printer
+from .tasks import TASKS, make_task
+
+VENV_BIN = REPO_ROOT / ".venv" / "bin"
+BUILD = REPO_ROOT / "build"
+DEFAULT_LAW = {"powercube7": "ksom", "vertical2": "pd-rbf"}
+READY_TIMEOUT_S = 60.0
+START_ORDER = ("logger", "sim_arm", "arm_bridge", "vision_proc", "controller")
+STOP_ORDER = ("controller", "vision_proc", "arm_bridge", "sim_arm", "logger")
+FAILURE_STOP_ORDER = ("arm_bridge", "controller", "vision_proc", "sim_arm", "logger")
+
+
+class ProcessDied(RuntimeError):
+    def __init__(self, proc: ManagedProcess, code: int):
+        super().__init__(f"{proc.name} ({describe_exit(code)})")
+        self.proc, self.code = proc, code
+
+
+def add_arguments(parser, scenario: bool = True) -> None:
+    parser.add_argument("--rig", default="powercube7", choices=list(TASKS))
+    parser.add_argument("--law", help="ksom, ibvs-global, ibvs-local (powercube7); pd-rbf, pd (vertical2)")
+    parser.add_argument("--model", help="KSOM model file (default: trained on demand, cached by config hash)")
+    parser.add_argument("--runs-dir", default=str(REPO_ROOT / "runs"), help="where run folders go")
+    parser.add_argument("--lcm-url", help="LCM URL for every process")
+    if scenario:
+        parser.add_argument("--task", default="all",
+                            help="positioning|line|ellipse (powercube7), square-x|square-y (vertical2), or all")
+        parser.add_argument("--start", nargs=3, type=float, metavar=("X", "Y", "Z"), help="positioning start, m")
+        parser.add_argument("--goal", nargs=3, type=float, metavar=("X", "Y", "Z"), help="positioning goal, m")
+        parser.add_argument("--from", dest="line_from", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                            help="line start, m")
+        parser.add_argument("--to", dest="line_to", nargs=3, type=float, metavar=("X", "Y", "Z"), help="line end, m")
+        parser.add_argument("--duration", type=float, help="scored duration of each task, s")
+        parser.add_argument("--json", help="also write the results to this file")
+        parser.add_argument("--no-report", action="store_true", help="skip the figures and report.md")
+
+
+def reexec_isolated() -> None:
+    """`rig run` works from any shell: re-enter through tools/isolate when needed."""
+    if isolation_problem():
+        os.execv(str(REPO_ROOT / "tools" / "isolate"),
+                 [str(REPO_ROOT / "tools" / "isolate"), str(VENV_BIN / "rig"), *sys.argv[1:]])
+
+
+def new_run_dir(runs_dir: Path) -> Path:
+    run_dir = runs_dir / datetime.now().strftime("%Y%m%d-%H%M%S")
+    while run_dir.exists():
+        run_dir = run_dir.with_name(run_dir.name + "x")
+    run_dir.mkdir(parents=True)
+    latest = runs_dir / "latest"
+    if latest.is_symlink() or latest.exists():
+        latest.unlink()
+    latest.symlink_to(run_dir.name)
+    (run_dir / "rig.pid").write_text(f"{os.getpid()}\n")   # `make spy` enters this process's namespace
+    return run_dir
+
+
+def process_specs(args, run_dir: Path, model: Path | None) -> dict[str, ManagedProcess]:
+    url = ["--lcm-url", args.lcm_url] if args.lcm_url else []
+    law = args.law
+    controller = [str(BUILD / "controller_cpp" / "controller"), "--rig", args.rig, "--law", law, *url]
+    if model is not None:
+        controller += ["--model", str(model)]
+    argv = {
+        "logger": [str(VENV_BIN / "rig"), "log", "-o", str(run_dir / "rig.lcmlog"), *url],
+        "sim_arm": [str(VENV_BIN / "sim_arm"), "--rig", args.rig, *url],
+        "arm_bridge": [str(VENV_BIN / "arm_bridge"), "--rig", args.rig, "--can-log", str(run_dir / "can.log"), *url],
+        "vision_proc": [str(BUILD / "vision_proc" / "vision_proc"), "--rig", args.rig, *url],
+        "controller": controller,
+    }
+    return {name: ManagedProcess(name, argv[name], run_dir / f"{name}.log") for name in START_ORDER}
+
+
+class Rig:
+    """The running processes and the launcher's own LCM instance."""
+
+    def __init__(self, procs: dict[str, ManagedProcess], url: str, start_guard_s: float):
+        self.procs = procs
+        self.lc = lcm.LCM(url)
+        self.running: dict[str, int] = {}
+        self.first_arm_status: float | None = None
+        self.start_guard_s = start_guard_s
+        self.lc.subscribe(channel("process_status"), self._on_status)
+        self._status_sub = self.lc.subscribe(channel("status"), self._on_arm_status)
+
+    def _on_arm_status(self, _ch, _data):
+        self.first_arm_status = self.first_arm_status or time.monotonic()
+
+    def _on_status(self, _ch, data):
+        try:
+            msg = rig.process_status_t.decode(data)
+        except Exception:
+            return
+        if msg.state == rig.process_status_t.RUNNING:
+            self.running[msg.name] = msg.pid
+
+    def check(self) -> None:
+        """Raises ProcessDied when any started process has exited."""
+        for proc in self.procs.values():
+            code = proc.exit_code()
+            if code is not None:
+                raise ProcessDied(proc, code)
+
+    def wait(self, until, what: str) -> None:
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while not until():
+            self.lc.handle_timeout(50)
+            self.check()
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"{what} within {READY_TIMEOUT_S:.0f} s")
+
+    def start(self, say) -> None:
+        for name in START_ORDER:
+            proc = self.procs[name]
+            if name == "controller":
+                # The bridge rejects a controller whose first command follows its
+                # first ARM_STATUS within the start guard (Drake's guard against a
+                # controller left running): start it only after that window.
+                self.wait(lambda: self.first_arm_status is not None, "arm_bridge published no ARM_STATUS")
+                self.wait(lambda: time.monotonic() - self.first_arm_status > self.start_guard_s + 0.2,
+                          "start guard")
+                self.lc.unsubscribe(self._status_sub)
+            say(f"starting {name}: {' '.join(proc.argv)}")
+            proc.start()
+            self.wait(lambda: self.running.get(name) == proc.pid,
+                      f"{name} did not report RUNNING on PROCESS_STATUS (see {proc.log_path})")
+
+    def stop(self, order=STOP_ORDER) -> None:
+        for name in order:
+            self.procs[name].stop()
+
+
+def say(text: str) -> None:
+    print(f"rig: {text}", flush=True)
+
+
+def run(args) -> int:
+    reexec_isolated()
+    return launch(args, with_scenario=True)
+
+
+def launch(args, with_scenario: bool) -> int:
+    args.law = args.law or DEFAULT_LAW[args.rig]
+    rig_cfg = load_rig(args.rig)
+    model = ensure_model(args.rig, say) if args.law == "ksom" and not args.model else (
+        Path(args.model) if args.model else None)
+    run_dir = new_run_dir(Path(args.runs_dir))
+    say(f"run folder {run_dir}")
+    procs = process_specs(args, run_dir, model)
+    bus = Rig(procs, lcm_url(args.lcm_url), float(process_config("bridge", args.rig)["start_guard_s"]))
+    stop_requested = []
+
+    def on_signal(signum, _frame):
+        stop_requested.append(signum)
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, on_signal)
+    results, status = [], 0
+    try:
+        bus.start(say)
+        say("all processes running")
+        if with_scenario:
+            results = run_scenario(args, bus, rig_cfg)
+        else:
+            say("rig is up; `make spy` to watch it, Ctrl-C to stop")
+            while True:
+                bus.lc.handle_timeout(100)
+                bus.check()
+    except ProcessDied as died:
+        print(f"\nrig: {died.proc.name} died ({describe_exit(died.code)}); stopping the rest. "
+              f"Last lines of {died.proc.log_path}:", file=sys.stderr)
+        print("\n".join("    " + line for line in died.proc.tail().splitlines()), file=sys.stderr)
+        bus.stop(FAILURE_STOP_ORDER)
+        say(f"stopped; logs in {run_dir}")
+        return 1
+    except TimeoutError as exc:
+        print(f"\nrig: {exc}; stopping", file=sys.stderr)
+        bus.stop(FAILURE_STOP_ORDER)
+        return 1
+    except KeyboardInterrupt:
+        status = 130
+        print("\nrig: interrupted; stopping", file=sys.stderr)
+    bus.stop()
+    say(f"stopped; logs in {run_dir}")
+    if results:
+        write_results(args, run_dir, results, rig_cfg)
+    return status
+
+
+def run_scenario(args, bus: Rig, rig_cfg) -> list[dict]:
+    overrides = {"start": args.start, "goal": args.goal, "from": args.line_from, "to": args.line_to,
+                 "duration": args.duration}
+    names = TASKS[args.rig] if args.task == "all" else [args.task]
+    tasks = [make_task(args.rig, name, rig_cfg.tasks, overrides) for name in names]
+    scenario = Scenario(bus.lc, args.rig, args.law, progress=progress_printer())
+    results = []
+    for task in tasks:
+        results.append(scenario.run_task(task, check=bus.check))
+        print()
+        say(f"{task.name}: final {results[-1]['final_error_px']:.3f} px, rms {results[-1]['rms_error_px']:.3f} px")
+    return results
+
+
+def lost_in_log(log: Path, results: list[dict]) -> None:
+    """messages_lost per task: sequence gaps in the logger's record of the task."""
+    windows = [(r, *r["window_utime"], ChannelStats()) for r in results]
+    for event in read_log(log):
+        for _, start, end, stats in windows:
+            if start <= event.timestamp <= end:
+                stats.add(event.channel, event.data)
+    for r, _, _, stats in windows:
+        r["messages_lost"] = stats.lost()
+
+
+def write_results(args, run_dir: Path, results: list[dict], rig_cfg) -> None:
+    log = run_dir / "rig.lcmlog"
+    if log.exists():
+        lost_in_log(log, results)
+    (run_dir / "results.json").write_text(json.dumps(results, indent=1))
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1))
+    print()
+    print_results(results, rig_cfg)
+    if not args.no_report:
+        from .report import write_report
+        report = write_report(run_dir)
+        say(f"report: {report}")
+
+
+def up(args) -> int:
+    reexec_isolated()
+    return launch(args, with_scenario=False)

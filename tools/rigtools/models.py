@@ -1,0 +1,35 @@
+"""KSOM models for the controller, trained on demand and cached by the hash of
+everything they depend on (rig description and controller settings)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from rigcommon.config import REPO_ROOT, config_dir, fnv1a64, rig_file
+
+MODELS = REPO_ROOT / "build" / "models"
+KSOM_TRAIN = REPO_ROOT / "build" / "controller_cpp" / "ksom_train"
+# Seed 1: W = I gives the minimum-norm map, W = diag(1, 1, 100, 1, 1, 1) restrains joint 3.
+WEIGHTINGS = {"min-norm": ["--weights", "1,1,1,1,1,1"], "weighted": ["--weights", "1,1,100,1,1,1"]}
+
+
+def model_key(rig_name: str, weighting: str = "min-norm") -> str:
+    data = rig_file(rig_name).read_bytes() + (config_dir() / "controller.yaml").read_bytes() + weighting.encode()
+    return f"{fnv1a64(data):016x}"
+
+
+def ensure_model(rig_name: str, say=print, weighting: str = "min-norm") -> Path:
+    """Path of a model matching the current config, training it if needed."""
+    MODELS.mkdir(parents=True, exist_ok=True)
+    path = MODELS / f"ksom-{rig_name}-{weighting}-{model_key(rig_name, weighting)}.ksom"
+    if path.exists():
+        return path
+    say(f"training a {weighting} KSOM for {rig_name} (cached as {path.name})")
+    tmp = path.with_suffix(".part")
+    cmd = [str(KSOM_TRAIN), "--rig", rig_name, "--out", str(tmp), *WEIGHTINGS[weighting]]
+    result = subprocess.run(cmd, stdout=sys.stdout, stderr=sys.stderr)
+    if result.returncode != 0:
+        raise RuntimeError(f"ksom_train failed ({result.returncode}): {' '.join(cmd)}")
+    tmp.rename(path)
+    return path

@@ -1,0 +1,176 @@
+"""Process replay (openpilot's idea on LCM's file provider): run vision_proc or
+the controller lock-step on the inputs recorded in a log — it reads them
+through `file://...?speed=0`, which never skips an event, and publishes into a
+second, write-mode file instance — then compare its outputs with the outputs
+recorded in the log, field by field with a tolerance."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import lcm
+
+import rig
+from rigcommon.config import REPO_ROOT, channel, load_rig
+
+from .messages import decode, read_log
+
+BUILD = REPO_ROOT / "build"
+
+
+@dataclass
+class ReplayConfig:
+    name: str
+    argv: list[str]
+    inputs: list[str]
+    outputs: list[str]
+    carry_latest: set[str] = field(default_factory=set)   # inputs whose latest value before the start matters
+    ignore: dict[str, set[str]] = field(default_factory=dict)  # wall-clock fields per output channel
+
+    def answered(self, msg) -> list[tuple[str, int]]:
+        """The (input channel, seq) pairs an output answers."""
+        raise NotImplementedError
+
+
+class VisionReplay(ReplayConfig):
+    def answered(self, msg):
+        return [(ch, s) for ch, s in zip(self.inputs, msg.source_seq) if s >= 0]
+
+
+class ControllerReplay(ReplayConfig):
+    answers: str = ""
+
+    def answered(self, msg):
+        if isinstance(msg, rig.joint_command_t):
+            return [(self.answers, msg.features_seq)]
+        return []
+
+
+def replay_config(process: str, rig_name: str, law: str | None, model: str | None) -> ReplayConfig:
+    cfg = load_rig(rig_name)
+    if process == "vision_proc":
+        return VisionReplay("vision_proc", [str(BUILD / "vision_proc" / "vision_proc"), "--rig", rig_name],
+                            inputs=[c.channel for c in cfg.cameras], outputs=[channel("features")],
+                            ignore={channel("features"): {"utime", "processing_ns"}})
+    argv = [str(BUILD / "controller_cpp" / "controller"), "--rig", rig_name, "--law", law]
+    if model:
+        argv += ["--model", model]
+    rc = ControllerReplay("controller", argv,
+                          inputs=[channel("features"), channel("status"), channel("target")],
+                          outputs=[channel("command"), channel("controller_status")],
+                          carry_latest={channel("status"), channel("target"), channel("features")},
+                          ignore={channel("controller_status"): {"utime", "step_ns"}})
+    rc.answers = channel("status") if rig_name == "vertical2" else channel("features")
+    return rc
+
+
+def guess_rig(log) -> str:
+    for event in read_log(log, channel("status")):
+        return "vertical2" if rig.joint_status_t.decode(event.data).n == 2 else "powercube7"
+    raise ValueError(f"{log}: no ARM_STATUS to tell the rig from; pass --rig")
+
+
+def guess_law(log) -> str:
+    for event in read_log(log, channel("controller_status")):
+        return rig.controller_status_t.decode(event.data).law
+    raise ValueError(f"{log}: no CONTROLLER_STATUS to tell the law from; pass --law")
+
+
+def select_inputs(events, outputs, config: ReplayConfig):
+    """The recorded inputs the recorded process answered, from its first answer
+    to its last (plus, for latest-value inputs, the one just before)."""
+    seq_index = {}
+    for i, e in enumerate(events):
+        msg = decode(e.data)
+        if msg is not None and hasattr(msg, "seq"):
+            seq_index.setdefault((e.channel, msg.seq), i)
+    primary = [decode(e.data) for e in outputs if e.channel == config.outputs[0]]
+    answered = [seq_index[a] for m in primary if m is not None for a in config.answered(m) if a in seq_index]
+    if not answered:
+        raise ValueError(f"the log holds no {config.outputs[0]} answering a recorded input")
+    start, end = min(answered), max(answered)
+    chosen = list(range(start, end + 1))
+    for ch in config.carry_latest:
+        before = [i for i in range(start) if events[i].channel == ch]
+        if before:
+            chosen.append(before[-1])
+    return [events[i] for i in sorted(set(chosen))]
+
+
+def equal(a, b, tol: float) -> bool:
+    if isinstance(a, float) or isinstance(b, float):
+        if math.isnan(a) and math.isnan(b):
+            return True
+        return abs(a - b) <= tol * max(1.0, abs(a), abs(b))
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(equal(x, y, tol) for x, y in zip(a, b))
+    return a == b
+
+
+def compare(recorded, replayed, ignore: set[str], tol: float, ch: str) -> list[str]:
+    diffs = []
+    if len(recorded) != len(replayed):
+        diffs.append(f"{ch}: {len(recorded)} messages recorded, {len(replayed)} replayed")
+    for k, (a, b) in enumerate(zip(recorded, replayed)):
+        if type(a) is not type(b):
+            diffs.append(f"{ch}[{k}]: type {type(a).__name__} vs {type(b).__name__}")
+            continue
+        for slot in a.__slots__:
+            if slot in ignore:
+                continue
+            va, vb = getattr(a, slot), getattr(b, slot)
+            if not equal(va, vb, tol):
+                diffs.append(f"{ch}[{k}] seq {getattr(a, 'seq', '?')}: {slot}: recorded {va!r} replayed {vb!r}")
+    return diffs
+
+
+def run_process_replay(args) -> int:
+    log = Path(args.log)
+    rig_name = args.rig or guess_rig(log)
+    law = args.law or (guess_law(log) if args.process == "controller" else None)
+    config = replay_config(args.process, rig_name, law, args.model)
+    events = list(read_log(log))
+    inputs = [e for e in events if e.channel in config.inputs]
+    outputs = [e for e in events if e.channel in config.outputs]
+    chosen = select_inputs(inputs, outputs, config)
+    with tempfile.TemporaryDirectory(prefix="rig-replay-") as tmp:
+        in_log, out_log = Path(tmp) / "in.lcmlog", Path(tmp) / "out.lcmlog"
+        writer = lcm.EventLog(str(in_log), "w", overwrite=True)
+        for e in chosen:
+            writer.write_event(e.timestamp, e.channel, e.data)
+        writer.close()
+        argv = config.argv + ["--lcm-url", f"file://{in_log}?speed=0", "--publish-url", f"file://{out_log}?mode=w"]
+        proc = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+        if proc.returncode != 0:
+            print(f"rig replay: {config.name} exited with {proc.returncode}:\n{proc.stderr[-2000:]}", file=sys.stderr)
+            return 2
+        replayed = list(read_log(out_log)) if out_log.exists() else []
+    total_diffs, counts = [], []
+    for ch in config.outputs:
+        rec = [decode(e.data) for e in outputs if e.channel == ch]
+        rep = [decode(e.data) for e in replayed if e.channel == ch]
+        rec = trim_to_replayed_span(rec, rep)
+        counts.append(f"{ch} {len(rep)}")
+        total_diffs += compare(rec, rep, config.ignore.get(ch, set()), args.tolerance, ch)
+    print(f"rig replay: {config.name} ({rig_name}{', ' + law if law else ''}) on {len(chosen)} inputs: "
+          f"replayed {', '.join(counts)}")
+    if total_diffs:
+        print(f"rig replay: MISMATCH ({len(total_diffs)} differences); the first ones:")
+        for d in total_diffs[:20]:
+            print("  " + d)
+        return 1
+    print("rig replay: outputs match the log")
+    return 0
+
+
+def trim_to_replayed_span(recorded: list, replayed: list) -> list:
+    """Recorded outputs from the replay's first seq on (the live process may have
+    published before the first recorded input, e.g. a first status)."""
+    if not replayed or not recorded or not hasattr(replayed[0], "seq"):
+        return recorded
+    first = replayed[0].seq
+    return [m for m in recorded if getattr(m, "seq", first) >= first]

@@ -1,0 +1,36 @@
+"""The results table, with the papers' numbers beside ours."""
+from __future__ import annotations
+
+
+COLUMNS = [("task", "task", "{}"), ("law", "law", "{}"), ("final_error_px", "final px", "{:.3f}"),
+           ("rms_error_px", "rms px", "{:.3f}"), ("rms_error_mm", "rms mm", "{:.2f}"),
+           ("max_error_px", "max px", "{:.2f}"), ("settle_time_s", "settle s", "{:.2f}"),
+           ("min_joint_limit_margin_rad", "limit margin rad", "{:.3f}"),
+           ("max_joint_speed_ratio", "speed/limit", "{:.2f}")]
+
+
+def fmt(value, spec):
+    return "-" if value is None else spec.format(value)
+
+
+def paper_line(result, rig) -> str:
+    paper = rig.tasks.get(result["task"], {}).get("paper")
+    if not paper:
+        return ""
+    return "  paper: " + ", ".join(f"{k} {v}" for k, v in paper.items())
+
+
+def print_results(results: list[dict], rig) -> None:
+    widths = [max(len(title), 8) for _, title, _ in COLUMNS]
+    print("  ".join(title.rjust(w) for (_, title, _), w in zip(COLUMNS, widths)))
+    for r in results:
+        print("  ".join(fmt(r.get(key), spec).rjust(w) for (key, _, spec), w in zip(COLUMNS, widths)))
+        extra = paper_line(r, rig)
+        if "steady_state_error_px" in r:
+            extra += (f"  steady-state {fmt(r['steady_state_error_px'], '{:.2f}')} px, rise "
+                      f"{fmt(r['rise_time_s'], '{:.2f}')} s, overshoot {fmt(r['overshoot_px'], '{:.2f}')} px")
+        lost = {k: v for k, v in r.get("messages_lost", {}).items() if v}
+        if lost:
+            extra += f"  lost: {lost}"
+        if extra:
+            print(extra)
