@@ -78,7 +78,11 @@ class ModuleBus:
             msg = self.bus.recv(timeout=max(0.0, wait))
             if msg is not None:
                 handled += self.dispatch(msg)
-            elif self.clock() >= end:
+                continue
+            with self.lock:                  # the socket was empty: every frame sent before `now` is handled
+                for module in self.modules.values():
+                    module.heard_until = now
+            if self.clock() >= end:
                 self._send_due()
                 return handled
 

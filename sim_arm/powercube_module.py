@@ -91,6 +91,7 @@ class EmulatedModule:
         self._watchdog_armed = False
         self._last_refresh = 0.0
         self._last_update: float | None = None
+        self.heard_until: float | None = None   # set by ModuleBus: every frame sent before it is handled
         self.refused = 0                  # motion commands refused (halted/error/not homed)
         self.handled = 0
 
@@ -152,7 +153,11 @@ class EmulatedModule:
             self.mode = "idle"
 
     def _check_watchdog(self, now: float) -> None:
-        if self._watchdog_armed and now - self._last_refresh > self.watchdog_timeout:
+        # Silence can only be judged up to where the bus has been read: a
+        # refresh still queued in the socket (emulator descheduled) is not a
+        # missed one. A real module hears every frame at once.
+        heard = now if self.heard_until is None else min(now, self.heard_until)
+        if self._watchdog_armed and heard - self._last_refresh > self.watchdog_timeout:
             self._watchdog_armed = False
             self._halt(c.ST_ERROR | c.ST_COMM_ERROR)
 

@@ -189,6 +189,20 @@ def test_watchdog_armed_by_first_refresh_and_expiry_halts_with_comm_error():
     assert not r.state() & c.ST_COMM_ERROR and not r.m.watchdog_armed
 
 
+def test_watchdog_judges_silence_only_up_to_where_the_bus_was_read():
+    """A refresh still queued in the emulator's socket (the emulator was
+    descheduled) is not a missed refresh: silence counts up to `heard_until`."""
+    r = Rig(watchdog_timeout=0.1)
+    r.send(c.watchdog_refresh())
+    r.send(c.set_motion(3, c.FVEL_EXT, 0.2))
+    r.m.heard_until = r.t + 0.05          # the bus was last drained 50 ms after the refresh
+    r.run(0.3)                            # physics goes on; no frame read since
+    assert not r.state() & c.ST_COMM_ERROR
+    r.m.heard_until = r.t                 # drained now: 0.3 s of real silence
+    r.run(0.002)
+    assert r.state() & c.ST_COMM_ERROR
+
+
 def test_error_blocks_home_until_reset():
     r = Rig()
     r.m.flags |= c.ST_ERROR        # e.g. after a watchdog expiry

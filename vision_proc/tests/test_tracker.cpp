@@ -152,10 +152,11 @@ TEST(Tracker, GrayFramesUseLuminanceClasses) {
   for (int c = 0; c < 2; ++c) {
     const auto& cam = f.rig.cameras[c];
     // Grey as a camera would give it: luminance of the RGB scene.
-    Canvas g(cam.width, cam.height, 1, {26, 0, 0});
+    Canvas g(cam.width, cam.height, 1, {20, 0, 0});   // the simulator's backdrop
     const auto pe = cam.project(kEe), pt = cam.project(kTarget);
-    g.draw(Disk{pe.x(), pe.y(), 3.5, {0.299 * 255 + 0.587 * 40 + 0.114 * 40, 0, 0}});
-    g.draw(Disk{pt.x(), pt.y(), 3.5, {0.299 * 40 + 0.587 * 255 + 0.114 * 40, 0, 0}});
+    // The rig's LEDs (config/rigs/powercube7.yaml): red 200,0,0 and green 0,200,0.
+    g.draw(Disk{pe.x(), pe.y(), 3.5, {0.299 * 200, 0, 0}});
+    g.draw(Disk{pt.x(), pt.y(), 3.5, {0.587 * 200, 0, 0}});
     rig::image_t img{};
     img.utime = 1000000;
     img.seq = 1;

@@ -1,0 +1,66 @@
+# Settings of the controller process and of the KSOM tools (ksom_train,
+# ksom_analyze), keyed by rig. Robot, camera and task numbers live in
+# config/rigs/<rig>.yaml; only controller choices are here. Relative paths are
+# relative to the repository root.
+powercube7:
+  law: ksom                      # ksom | ibvs-global | ibvs-local
+  model: build/ksom_powercube7.ksom
+  # Proportional gain of θ̇ = Kp (ΣhA) e, s⁻¹. Seed 1 §7.2 gives Kp = 0.05 at
+  # 0.1 s sampling: read literally a 20 s time constant (kp_paper, `--kp paper`);
+  # read per sample (Δθ = Kp ΣhA e every 0.1 s) it is 0.5 s⁻¹. The default
+  # 1.0 s⁻¹ (1 s time constant) is stable with margin at 30 Hz features.
+  kp: 1.0
+  kp_paper: 0.05
+  # Feed-forward of the target's image velocity: θ̇ = ΣhA (u̇_t + Kp e).
+  feed_forward: false
+  feed_forward_smoothing: 0.3    # low-pass factor of the u̇_t estimate per feature message (1 = raw)
+  # Features whose newest source image is older than this, relative to the
+  # VISION_FEATURES utime, or that are invalid/unpaired: zero velocity.
+  stale_after_s: 0.5
+  # ibvs laws need the joints; ARM_STATUS older than this (relative to the features): zero velocity.
+  status_stale_after_s: 0.5
+  velocity_limit_fraction: 1.0   # of each joint's max_velocity (config/rigs)
+  ksom:
+    lattice: [7, 7, 7]
+    weights: [1, 1, 1, 1, 1, 1]  # W (joints 1-6); the weighted map of seed 1: [1, 1, 100, 1, 1, 1]
+    servo_sigma: 0.5             # neighbourhood of the servo's Σ h A, lattice units
+    training:
+      patterns: 500000
+      seed: 3                    # judged over seeds 1-6, see controller_cpp/README.md
+      theta_init: home           # θ_γ start at the rig's home pose + N(0, theta_noise²)
+      theta_noise: 0.1           # rad
+      a_noise: 0.003             # rad/px, A_γ start ~ N(0, a_noise²)
+      margin_px: 2               # targets at least this far inside both images
+      epsilon: [1.0, 0.05]       # exponential decay from initial to final over the run
+      epsilon_prime: [0.9, 0.045]
+      sigma: [2.5, 0.1]
+      sigma_prime: [2.5, 0.1]
+      h_cutoff: 1.0e-3           # neighbourhood members with h, h' below this are skipped
+      min_dv_px: 1.0e-3          # no A update when |Δv| is below this
+      clamp_nodes: false         # true: keep θ_γ inside the joint limits (fewer collapses, worse tracking)
+      max_correction_rad: 0      # > 0: trust bound on the linear correction in the θ_γ update
+      snapshot_every: 200        # patterns between Fig. 3 eigenvalue snapshots (--snapshots)
+  ibvs:
+    weights: [1, 1, 1, 1, 1, 1]  # W for the weighted pseudo-inverse
+    relinearize_px: 1.0          # ibvs-local: (LJ)⁺ recomputed when the target moves by more than this
+
+vertical2:
+  law: pd-rbf                    # pd-rbf | pd
+  # Set point before the first TARGET message (seed 2's start), centred px.
+  default_target_px: [80, 15]
+  # Features older than this relative to ARM_STATUS, or invalid: hold (see README).
+  stale_after_s: 0.1
+  hold_decay_s: 0.5              # the P term on the last valid error decays with this time constant
+  max_dt_s: 0.01                 # longest step used to integrate Ŵ (gaps beyond are clipped)
+  torque_limit_fraction: 1.0     # of max_current · torque_constant (config/rigs)
+  pd_rbf:                        # seed 2 Section 4
+    kp: [0.2, 0.2]
+    kd: [0.3, 0.3]
+    kw: 1.3
+    kappa: 1.0e-4
+    mu: 0.035
+    estimated_lengths: [0.105, 0.105]   # m (true 0.21)
+    rbf_neurons: 8
+    rbf_first_centre: [100, 60]          # px, centres evenly spaced to the last
+    rbf_last_centre: [-100, -60]
+    rbf_widths: [30, 20]                 # p, px

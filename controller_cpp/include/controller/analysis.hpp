@@ -1,0 +1,48 @@
+// Seed 1's checks of a trained KSOM (Figs. 3-5) and a kinematic closed-loop
+// simulation of the 7-DOF servo (used by the tests, ksom_analyze and bench).
+#pragma once
+
+#include <functional>
+#include <vector>
+
+#include "controller/ksom.hpp"
+#include "controller/stereo_model.hpp"
+
+namespace ctrl {
+
+// The node the paper calls (4,4,4) in a 7×7×7 lattice: the centre node.
+int centre_node(const Lattice& lattice);
+
+// Eigenvalues of LJ(θ_γ) · W^{-1/2} s⁻¹ Σ h A around node γ (4 of them; complex
+// in general), sorted by real part. 1 everywhere means the map is (LJ)⁺.
+Eigen::Vector4cd node_eigenvalues(const KsomModel& model, const StereoForwardMap& forward, int node,
+                                  double sigma);
+
+// Open-loop positioning at a node centre: target u = w_γ, the coarse and fine
+// moves of the map (h at `sigma`), errors in px and mm (against the point the
+// target features triangulate to).
+struct CentreError {
+  double coarse_px = 0, fine_px = 0, fine_mm = 0;
+};
+CentreError centre_error(const KsomModel& model, const StereoForwardMap& forward, int node, double sigma);
+
+// Least-squares stereo triangulation with the camera models, m.
+Eigen::Vector3d triangulate(const StereoForwardMap& forward, const Vec4& u, const Eigen::Vector3d& start);
+
+// Joints whose tip is at p (damped least squares on the kinematics from `seed`).
+Vec6 joints_for_point(const StereoForwardMap& forward, const Eigen::Vector3d& p, const Vec6& seed);
+
+// Kinematic closed loop: q += θ̇ dt (θ̇ saturated to the velocity limits, q to the
+// joint limits), the law sees u_c = f(q) and the target of that instant.
+using VelocityLaw = std::function<Vec6(const Vec6& q, const Vec4& u_c, const Vec4& u_t, const Vec4& udot_t)>;
+struct ServoRun {
+  std::vector<double> error_px;    // |u_t − u_c| per step
+  std::vector<double> error_mm;    // |tip − target point| per step
+  Vec6 q_final;
+  Vec6 travel = Vec6::Zero();      // Σ |Δq_i| per joint, rad
+};
+ServoRun run_servo(const StereoForwardMap& forward, const Vec6& q0,
+                   const std::function<Eigen::Vector3d(double t)>& target_point, const VelocityLaw& law,
+                   double dt, int steps);
+
+}  // namespace ctrl

@@ -1,0 +1,77 @@
+// The control laws as pure functions (no I/O, no state but what is passed in).
+// 7-DOF: ksom (seed 1 §6.3), ibvs-global and ibvs-local (seed 1 Eq. 12), all
+// returning joint velocities of joints 1..6 (joint 7 is held). 2-DOF: pd and
+// pd-rbf (seed 2 Eqs. 15-17) returning joint torques.
+#pragma once
+
+#include <Eigen/Dense>
+
+#include <vector>
+
+#include "controller/ksom.hpp"
+#include "controller/stereo_model.hpp"
+
+namespace ctrl {
+
+using Mat46 = Eigen::Matrix<double, 4, 6>;
+
+// Scales v uniformly so that |v_i| <= limit_i for all i (keeps the direction).
+Vec6 saturate_uniform(const Vec6& v, const Vec6& limit);
+// Clips every component to ±limit_i.
+Eigen::Vector2d saturate_each(const Eigen::Vector2d& v, const Eigen::Vector2d& limit);
+
+// ---- 7-DOF ---------------------------------------------------------------
+struct KsomLawOutput {
+  Vec6 qdot = Vec6::Zero();
+  int winner = -1;
+};
+// θ̇ = W^{-1/2} s⁻¹ Σ h A (u̇_t + kp·(u_t − u_c)), winner chosen by u_c and
+// searched from `previous_winner` (exact result for any start; -1: brute force).
+KsomLawOutput ksom_law(const KsomServoMap& map, const Vec4& u_c, const Vec4& u_t,
+                       const Vec4& udot_t, double kp, int previous_winner);
+
+// Moore–Penrose pseudo-inverse of the weighted image Jacobian mapped back to
+// joint space: W^{-1/2} (LJ W^{-1/2})⁺ (complete orthogonal decomposition).
+Mat64 weighted_pseudo_inverse(const Mat46& lj, const Vec6& w_inv_sqrt);
+// θ̇ = kp · W^{-1/2}(LJ(q) W^{-1/2})⁺ e + feed-forward, LJ from the model at q.
+Vec6 ibvs_global_law(const StereoForwardMap& model, const Vec6& q, const Vec4& e,
+                     const Vec4& udot_t, double kp, const Vec6& w_inv_sqrt);
+// Joints whose model features equal u_t, by damped Gauss–Newton from q_start
+// (for ibvs-local's linearisation at the target); clamped to the limits.
+Vec6 model_inverse(const StereoForwardMap& model, const Vec4& u_t, const Vec6& q_start,
+                   int iterations = 50);
+// θ̇ = kp · P e + feed-forward, P = W^{-1/2}(LJ(q_t)W^{-1/2})⁺ fixed at the target.
+Vec6 ibvs_local_law(const Mat64& pinv_at_target, const Vec4& e, const Vec4& udot_t, double kp);
+
+// ---- 2-DOF (centred image frame x_s, px; robot→image rotation R) -------
+struct PdRbfParams {
+  Eigen::Matrix2d kp = Eigen::Vector2d(0.2, 0.2).asDiagonal();   // N·m per (m·px) through Ĵᵀ
+  Eigen::Matrix2d kd = Eigen::Vector2d(0.3, 0.3).asDiagonal();   // N·m·s/rad
+  double kw = 1.3, kappa = 1e-4, mu = 0.035;
+  Eigen::Vector2d estimated_lengths{0.105, 0.105};                // l̂1, l̂2, m
+  Eigen::Matrix2d rotation = Eigen::Matrix2d::Identity();          // R(θ), robot → image axes
+  std::vector<Eigen::Vector2d> centres;                            // RBF centres, px
+  Eigen::Vector2d widths{30, 20};                                  // p, px per axis
+  bool use_rbf = true;                                             // false: the pd law
+  Eigen::Vector2d torque_limit{1e9, 1e9};                          // N·m
+};
+// Centres evenly spaced on the segment from `first` to `last` (seed 2: 8 from [100, 60] to [-100, -60]).
+std::vector<Eigen::Vector2d> evenly_spaced(const Eigen::Vector2d& first, const Eigen::Vector2d& last, int n);
+
+using RbfWeights = Eigen::Matrix<double, Eigen::Dynamic, 2>;  // (1 + neurons) × 2, bias row first
+// σ(x) = [1, exp(-Σ_k (x_k - c_jk)² / p_k²)]_j.
+Eigen::VectorXd rbf_activation(const PdRbfParams& p, const Eigen::Vector2d& x_s);
+// Ĵ(q): the Jacobian of Eq. (30) with the estimated lengths, in the rig's
+// relative joint angles (q2 measured from link 1).
+Eigen::Matrix2d estimated_jacobian(const PdRbfParams& p, const Eigen::Vector2d& q);
+
+struct PdRbfOutput {
+  Eigen::Vector2d torque = Eigen::Vector2d::Zero();   // saturated
+  RbfWeights weight_rate;                              // dŴ/dt (zero rows when use_rbf is false)
+};
+// τ = Ĵᵀ Rᵀ Kp x̃ − Kd q̇ + Ŵᵀσ(x_s);
+// dŴ/dt = −Kw σ [q̇ − μ Ĵ⁻¹ Rᵀ f(x̃)]ᵀ − κ Kw |x̃| |q̇| Ŵ, f(x̃) = x̃ / (1 + |x̃|).
+PdRbfOutput pd_rbf_law(const PdRbfParams& p, const Eigen::Vector2d& q, const Eigen::Vector2d& qdot,
+                       const Eigen::Vector2d& x_s, const Eigen::Vector2d& x_err, const RbfWeights& w_hat);
+
+}  // namespace ctrl

@@ -1,0 +1,35 @@
+// A whole KSOM training run: initial lattice, generated targets, the schedule.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "controller/ksom.hpp"
+#include "controller/stereo_model.hpp"
+
+namespace ctrl {
+
+struct TrainingSettings {
+  Lattice lattice;
+  Vec6 weights = Vec6::Ones();
+  TrainingSchedule schedule;
+  InitSettings init;                 // theta_centre is set from `theta_init`
+  std::string theta_init = "mid";    // "mid": middle of the joint ranges; "home": the rig's home pose
+  std::int64_t patterns = 500000;
+  std::uint64_t seed = 1;            // initial lattice; the targets use seed + 1
+  double margin_px = 2;              // target must be this far inside both images
+};
+
+struct TrainingStats {
+  std::int64_t patterns = 0, tried = 0;
+  double mean_error_last_px = 0;     // mean |u_t − v1| over the last 1 % of the run
+};
+
+// progress(done, total) is called every `report_every` patterns (and at the end).
+using TrainingProgress = std::function<void(std::int64_t done, std::int64_t total, const KsomModel& model)>;
+KsomModel train_ksom(const StereoForwardMap& forward, const rig::Workspace& workspace,
+                     const TrainingSettings& settings, TrainingStats* stats = nullptr,
+                     const TrainingProgress& progress = {}, std::int64_t report_every = 0);
+
+}  // namespace ctrl

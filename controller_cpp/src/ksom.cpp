@@ -1,0 +1,207 @@
+#include "controller/ksom.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace ctrl {
+
+double Decay::at(double fraction) const {
+  if (initial <= 0 || final <= 0) throw std::invalid_argument("decay: initial and final must be > 0");
+  return initial * std::pow(final / initial, std::clamp(fraction, 0.0, 1.0));
+}
+
+int nearest_node(const std::vector<Vec4>& w, const Vec4& u) {
+  int best = 0;
+  double best_d = (w[0] - u).squaredNorm();
+  for (int i = 1; i < static_cast<int>(w.size()); ++i) {
+    const double d = (w[i] - u).squaredNorm();
+    if (d < best_d) {
+      best_d = d;
+      best = i;
+    }
+  }
+  return best;
+}
+
+namespace {
+
+// exp(-k² / 2σ²) for k = 0..n-1: h on the lattice factorises over the axes.
+void axis_kernel(double sigma, int n, std::vector<double>& out) {
+  out.resize(n);
+  for (int k = 0; k < n; ++k) out[k] = std::exp(-static_cast<double>(k * k) / (2 * sigma * sigma));
+}
+
+}  // namespace
+
+KsomTrainer::KsomTrainer(KsomModel& model, const ForwardMap& forward, const Vec6& q_min,
+                         const Vec6& q_max, const TrainingSchedule& schedule)
+    : model_(model), forward_(forward), q_min_(q_min), q_max_(q_max),
+      w_inv_sqrt_(model.w_inv_sqrt()), schedule_(schedule) {
+  if ((model.weights.array() <= 0).any()) throw std::invalid_argument("ksom: weights must be > 0");
+  members_.reserve(model.size());
+}
+
+void KsomTrainer::neighbourhood(int winner, double sigma, double sigma_prime) {
+  const Lattice& lat = model_.lattice;
+  const int n_max = std::max({lat.nx, lat.ny, lat.nz});
+  static thread_local std::vector<double> kh, khp;
+  axis_kernel(sigma, n_max, kh);
+  axis_kernel(sigma_prime, n_max, khp);
+  const double cut = schedule_.h_cutoff;
+  // Beyond this lattice distance both h and h' are below the cut-off.
+  const int radius = static_cast<int>(std::ceil(std::max(sigma, sigma_prime) * std::sqrt(2 * std::log(1 / cut))));
+  const auto c = lat.coords(winner);
+  members_.clear();
+  for (int i = std::max(0, c[0] - radius); i <= std::min(lat.nx - 1, c[0] + radius); ++i) {
+    const int di = std::abs(i - c[0]);
+    for (int j = std::max(0, c[1] - radius); j <= std::min(lat.ny - 1, c[1] + radius); ++j) {
+      const int dj = std::abs(j - c[1]);
+      const double hij = kh[di] * kh[dj], hpij = khp[di] * khp[dj];
+      if (hij < cut && hpij < cut) continue;
+      for (int k = std::max(0, c[2] - radius); k <= std::min(lat.nz - 1, c[2] + radius); ++k) {
+        const int dk = std::abs(k - c[2]);
+        const double h = hij * kh[dk], hp = hpij * khp[dk];
+        if (h < cut && hp < cut) continue;
+        members_.push_back({lat.index(i, j, k), h, hp});
+      }
+    }
+  }
+}
+
+StepResult KsomTrainer::step(const Vec4& u_t, double fraction) {
+  const double eps = schedule_.epsilon.at(fraction), eps_p = schedule_.epsilon_prime.at(fraction);
+  const double cut = schedule_.h_cutoff;
+  StepResult r;
+  r.winner = nearest_node(model_.w, u_t);
+  neighbourhood(r.winner, schedule_.sigma.at(fraction), schedule_.sigma_prime.at(fraction));
+
+  // Coarse and fine moves, Eqs. (28), (29).
+  double s = 0;
+  Vec6 sum_theta = Vec6::Zero(), sum_a = Vec6::Zero();
+  Mat64 sum_A = Mat64::Zero();
+  for (const Member& m : members_) {
+    if (m.h < cut) continue;
+    const Mat64& A = model_.A[m.index];
+    s += m.h;
+    sum_theta.noalias() += m.h * model_.theta[m.index];
+    sum_a.noalias() += m.h * (A * (u_t - model_.w[m.index]));
+    sum_A.noalias() += m.h * A;
+  }
+  r.theta0 = ((sum_theta + w_inv_sqrt_.cwiseProduct(sum_a)) / s).cwiseMax(q_min_).cwiseMin(q_max_);
+  r.v0 = forward_(r.theta0);
+  const Vec6 fine = w_inv_sqrt_.cwiseProduct(sum_A * (u_t - r.v0)) / s;
+  r.theta1 = (r.theta0 + fine).cwiseMax(q_min_).cwiseMin(q_max_);
+  r.v1 = forward_(r.theta1);
+  r.error_px = (u_t - r.v1).norm();
+
+  // Updates with the old node values: w, θ and the gradient step of Eq. (27) for A.
+  const Vec6 dtheta = r.theta1 - r.theta0;
+  const Vec4 dv = r.v1 - r.v0;
+  const double dv2 = dv.squaredNorm();
+  const bool update_a = dv2 >= schedule_.min_dv_px * schedule_.min_dv_px;
+  for (const Member& m : members_) {
+    Vec4& w = model_.w[m.index];
+    if (m.h_prime >= cut) {
+      Mat64& A = model_.A[m.index];
+      Vec6& theta = model_.theta[m.index];
+      const double g = eps_p * m.h_prime;
+      Vec6 correction = w_inv_sqrt_.cwiseProduct(A * (r.v0 - w));
+      if (schedule_.max_correction_rad > 0) {
+        const double largest = correction.cwiseAbs().maxCoeff();
+        if (largest > schedule_.max_correction_rad) correction *= schedule_.max_correction_rad / largest;
+      }
+      if (update_a) {
+        const Vec6 residual = w_inv_sqrt_.cwiseProduct(dtheta - w_inv_sqrt_.cwiseProduct(A * dv));
+        A.noalias() += (g / dv2) * residual * dv.transpose();
+      }
+      theta += g * (r.theta0 - theta - correction);
+      if (schedule_.clamp_nodes) theta = theta.cwiseMax(q_min_).cwiseMin(q_max_);
+    }
+    if (m.h >= cut) w += eps * m.h * (u_t - w);
+  }
+  return r;
+}
+
+Mat64 blended_a(const KsomModel& model, int centre, double sigma, double h_cutoff) {
+  const auto c = model.lattice.coords(centre);
+  double s = 0;
+  Mat64 sum = Mat64::Zero();
+  for (int idx = 0; idx < model.size(); ++idx) {
+    const auto g = model.lattice.coords(idx);
+    const double d2 = (g[0] - c[0]) * (g[0] - c[0]) + (g[1] - c[1]) * (g[1] - c[1]) + (g[2] - c[2]) * (g[2] - c[2]);
+    const double h = std::exp(-d2 / (2 * sigma * sigma));
+    if (h < h_cutoff) continue;
+    s += h;
+    sum += h * model.A[idx];
+  }
+  return sum / s;
+}
+
+KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma) : model_(model) {
+  const int n = model.size();
+  const Vec6 wis = model.w_inv_sqrt();
+  blended_.resize(n);
+  lattice_neighbours_.resize(n);
+  by_distance_.resize(n);
+  for (int idx = 0; idx < n; ++idx) {
+    blended_[idx] = wis.asDiagonal() * blended_a(model, idx, servo_sigma);
+    const auto c = model.lattice.coords(idx);
+    for (int axis = 0; axis < 3; ++axis)
+      for (int step : {-1, 1}) {
+        auto g = c;
+        g[axis] += step;
+        if (g[0] < 0 || g[1] < 0 || g[2] < 0 || g[0] >= model.lattice.nx || g[1] >= model.lattice.ny ||
+            g[2] >= model.lattice.nz)
+          continue;
+        lattice_neighbours_[idx].push_back(model.lattice.index(g[0], g[1], g[2]));
+      }
+    auto& list = by_distance_[idx];
+    list.reserve(n);
+    for (int j = 0; j < n; ++j) list.emplace_back((model.w[j] - model.w[idx]).norm(), j);
+    std::sort(list.begin(), list.end());
+  }
+}
+
+int KsomServoMap::winner(const Vec4& u, int start) const {
+  const auto& w = model_.w;
+  if (start < 0 || start >= model_.size()) {
+    examined_ = model_.size();
+    return nearest_node(w, u);
+  }
+  int cur = start;
+  double d_cur = (w[cur] - u).squaredNorm();
+  examined_ = 1;
+  // Descent over face neighbours: only shrinks the radius of the exact check below.
+  for (bool moved = true; moved;) {
+    moved = false;
+    for (int j : lattice_neighbours_[cur]) {
+      const double d = (w[j] - u).squaredNorm();
+      ++examined_;
+      if (d < d_cur) {
+        d_cur = d;
+        cur = j;
+        moved = true;
+      }
+    }
+  }
+  // The nearest node n satisfies |w_n - w_cur| <= |w_n - u| + |u - w_cur| <= 2 |u - w_cur|:
+  // all candidates (ties included) are in this prefix; ties go to the lowest index as
+  // in nearest_node, so the result never depends on `start`.
+  const double radius = 2 * std::sqrt(d_cur) * (1 + 1e-12) + 1e-12;
+  int best = cur;
+  double best_d = d_cur;
+  for (const auto& [dist, j] : by_distance_[cur]) {
+    if (dist > radius) break;
+    if (j == cur) continue;
+    const double d = (w[j] - u).squaredNorm();
+    ++examined_;
+    if (d < best_d || (d == best_d && j < best)) {
+      best_d = d;
+      best = j;
+    }
+  }
+  return best;
+}
+
+}  // namespace ctrl

@@ -1,0 +1,98 @@
+#include "controller/laws.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace ctrl {
+
+Vec6 saturate_uniform(const Vec6& v, const Vec6& limit) {
+  double scale = 1;
+  for (int i = 0; i < 6; ++i)
+    if (std::abs(v[i]) > limit[i]) scale = std::min(scale, limit[i] / std::abs(v[i]));
+  return v * scale;
+}
+
+Eigen::Vector2d saturate_each(const Eigen::Vector2d& v, const Eigen::Vector2d& limit) {
+  return v.cwiseMax(-limit).cwiseMin(limit);
+}
+
+KsomLawOutput ksom_law(const KsomServoMap& map, const Vec4& u_c, const Vec4& u_t, const Vec4& udot_t,
+                       double kp, int previous_winner) {
+  KsomLawOutput out;
+  out.winner = map.winner(u_c, previous_winner);
+  out.qdot.noalias() = map.inverse_jacobian(out.winner) * (udot_t + kp * (u_t - u_c));
+  return out;
+}
+
+Mat64 weighted_pseudo_inverse(const Mat46& lj, const Vec6& w_inv_sqrt) {
+  const Mat46 ljw = lj * w_inv_sqrt.asDiagonal();
+  const Eigen::CompleteOrthogonalDecomposition<Mat46> cod(ljw);
+  return w_inv_sqrt.asDiagonal() * cod.pseudoInverse();
+}
+
+Vec6 ibvs_global_law(const StereoForwardMap& model, const Vec6& q, const Vec4& e, const Vec4& udot_t,
+                     double kp, const Vec6& w_inv_sqrt) {
+  return weighted_pseudo_inverse(model.image_jacobian(q), w_inv_sqrt) * (udot_t + kp * e);
+}
+
+Vec6 model_inverse(const StereoForwardMap& model, const Vec4& u_t, const Vec6& q_start, int iterations) {
+  const Vec6 lo = joint_min(model.robot()), hi = joint_max(model.robot());
+  Vec6 q = q_start;
+  for (int it = 0; it < iterations; ++it) {
+    const Vec4 e = u_t - model(q);
+    if (e.norm() < 1e-9) break;
+    const Mat46 lj = model.image_jacobian(q);
+    // Damped least squares (λ² in px²/rad²) keeps steps bounded near singularities.
+    const Eigen::Matrix4d a = lj * lj.transpose() + 1e2 * Eigen::Matrix4d::Identity();
+    q = (q + lj.transpose() * a.ldlt().solve(e)).cwiseMax(lo).cwiseMin(hi);
+  }
+  return q;
+}
+
+Vec6 ibvs_local_law(const Mat64& pinv_at_target, const Vec4& e, const Vec4& udot_t, double kp) {
+  return pinv_at_target * (udot_t + kp * e);
+}
+
+std::vector<Eigen::Vector2d> evenly_spaced(const Eigen::Vector2d& first, const Eigen::Vector2d& last, int n) {
+  std::vector<Eigen::Vector2d> out;
+  for (int j = 0; j < n; ++j) out.push_back(n == 1 ? first : first + (last - first) * (double(j) / (n - 1)));
+  return out;
+}
+
+Eigen::VectorXd rbf_activation(const PdRbfParams& p, const Eigen::Vector2d& x_s) {
+  Eigen::VectorXd s(1 + p.centres.size());
+  s[0] = 1;
+  for (size_t j = 0; j < p.centres.size(); ++j)
+    s[1 + j] = std::exp(-(x_s - p.centres[j]).cwiseQuotient(p.widths).squaredNorm());
+  return s;
+}
+
+Eigen::Matrix2d estimated_jacobian(const PdRbfParams& p, const Eigen::Vector2d& q) {
+  // Eq. (30) is written for absolute link angles φ1 = q1, φ2 = q1 + q2; by the
+  // chain rule dφ/dq = [[1, 0], [1, 1]] this is the relative-angle Jacobian
+  // with l̂1, l̂2 in the rig's angle convention (angles from the x axis).
+  return rig::Vertical2::jacobian_with_lengths(q, p.estimated_lengths[0], p.estimated_lengths[1]);
+}
+
+PdRbfOutput pd_rbf_law(const PdRbfParams& p, const Eigen::Vector2d& q, const Eigen::Vector2d& qdot,
+                       const Eigen::Vector2d& x_s, const Eigen::Vector2d& x_err, const RbfWeights& w_hat) {
+  const Eigen::Matrix2d j_hat = estimated_jacobian(p, q);
+  PdRbfOutput out;
+  Eigen::Vector2d tau = j_hat.transpose() * p.rotation.transpose() * p.kp * x_err - p.kd * qdot;
+  out.weight_rate = RbfWeights::Zero(w_hat.rows(), 2);
+  if (p.use_rbf) {
+    const Eigen::VectorXd sigma = rbf_activation(p, x_s);
+    tau += w_hat.transpose() * sigma;
+    const Eigen::Vector2d f = x_err / (1 + x_err.norm());
+    // Ĵ is singular only with the arm stretched (q2 = 0); fall back to the pseudo-inverse there.
+    const Eigen::Vector2d jinv_f = std::abs(j_hat.determinant()) > 1e-9
+                                       ? Eigen::Vector2d(j_hat.inverse() * p.rotation.transpose() * f)
+                                       : Eigen::Vector2d(j_hat.completeOrthogonalDecomposition().solve(p.rotation.transpose() * f));
+    out.weight_rate = -p.kw * sigma * (qdot - p.mu * jinv_f).transpose() -
+                      p.kappa * p.kw * x_err.norm() * qdot.norm() * w_hat;
+  }
+  out.torque = saturate_each(tau, p.torque_limit);
+  return out;
+}
+
+}  // namespace ctrl

@@ -1,0 +1,139 @@
+#include "controller/settings.hpp"
+
+#include <vector>
+
+namespace ctrl {
+namespace {
+
+const char* kFile = "config/controller.yaml";
+
+template <typename T>
+T get(const YAML::Node& n, const std::string& key, const T& fallback, const std::string& where) {
+  if (!n[key]) return fallback;
+  try {
+    return n[key].as<T>();
+  } catch (const YAML::Exception& e) {
+    throw rig::ConfigError(std::string(kFile) + ": " + where + "." + key + ": " + e.what());
+  }
+}
+
+std::vector<double> numbers(const YAML::Node& n, const std::string& key, size_t count,
+                            const std::vector<double>& fallback, const std::string& where) {
+  const auto v = get<std::vector<double>>(n, key, fallback, where);
+  if (v.size() != count)
+    throw rig::ConfigError(std::string(kFile) + ": " + where + "." + key + ": expected " + std::to_string(count) +
+                           " numbers");
+  return v;
+}
+
+Decay decay(const YAML::Node& n, const std::string& key, const Decay& fallback, const std::string& where) {
+  const auto v = numbers(n, key, 2, {fallback.initial, fallback.final}, where);
+  if (v[0] <= 0 || v[1] <= 0)
+    throw rig::ConfigError(std::string(kFile) + ": " + where + "." + key + ": values must be > 0");
+  return {v[0], v[1]};
+}
+
+Vec6 vec6(const std::vector<double>& v) {
+  Vec6 out;
+  for (int i = 0; i < 6; ++i) out[i] = v[i];
+  return out;
+}
+
+}  // namespace
+
+std::string resolve_path(const std::string& path) {
+  if (path.empty() || path[0] == '/') return path;
+  return rig::config_dir() + "/../" + path;
+}
+
+ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
+  const std::string w = rig.name;
+  ArmSettings a;
+  a.law = get<std::string>(s, "law", a.law, w);
+  a.model_path = resolve_path(get<std::string>(s, "model", "build/ksom_" + rig.name + ".ksom", w));
+  a.kp = get<double>(s, "kp", a.kp, w);
+  a.kp_paper = get<double>(s, "kp_paper", a.kp_paper, w);
+  a.feed_forward = get<bool>(s, "feed_forward", a.feed_forward, w);
+  a.feed_forward_smoothing = get<double>(s, "feed_forward_smoothing", a.feed_forward_smoothing, w);
+  a.stale_after_s = get<double>(s, "stale_after_s", a.stale_after_s, w);
+  a.status_stale_after_s = get<double>(s, "status_stale_after_s", a.status_stale_after_s, w);
+  const double fraction = get<double>(s, "velocity_limit_fraction", 1.0, w);
+  for (int i = 0; i < 6; ++i) a.velocity_limit[i] = fraction * rig.powercube7.joints.at(i).max_velocity;
+
+  const YAML::Node k = s["ksom"] ? s["ksom"] : YAML::Node(YAML::NodeType::Map);
+  const std::string wk = w + ".ksom";
+  const auto lat = numbers(k, "lattice", 3, {7, 7, 7}, wk);
+  a.training.lattice = {int(lat[0]), int(lat[1]), int(lat[2])};
+  for (double d : lat)
+    if (d < 2 || d > 64) throw rig::ConfigError(std::string(kFile) + ": " + wk + ".lattice: sizes must be 2..64");
+  a.training.weights = vec6(numbers(k, "weights", 6, {1, 1, 1, 1, 1, 1}, wk));
+  if ((a.training.weights.array() <= 0).any())
+    throw rig::ConfigError(std::string(kFile) + ": " + wk + ".weights must be > 0");
+  a.servo_sigma = get<double>(k, "servo_sigma", a.servo_sigma, wk);
+
+  const YAML::Node t = k["training"] ? k["training"] : YAML::Node(YAML::NodeType::Map);
+  const std::string wt = wk + ".training";
+  TrainingSettings& tr = a.training;
+  tr.patterns = get<std::int64_t>(t, "patterns", tr.patterns, wt);
+  tr.seed = get<std::uint64_t>(t, "seed", tr.seed, wt);
+  tr.theta_init = get<std::string>(t, "theta_init", "home", wt);
+  tr.init.theta_noise = get<double>(t, "theta_noise", tr.init.theta_noise, wt);
+  tr.init.a_noise = get<double>(t, "a_noise", 0.003, wt);
+  tr.margin_px = get<double>(t, "margin_px", tr.margin_px, wt);
+  tr.schedule.epsilon = decay(t, "epsilon", tr.schedule.epsilon, wt);
+  tr.schedule.epsilon_prime = decay(t, "epsilon_prime", tr.schedule.epsilon_prime, wt);
+  tr.schedule.sigma = decay(t, "sigma", tr.schedule.sigma, wt);
+  tr.schedule.sigma_prime = decay(t, "sigma_prime", tr.schedule.sigma_prime, wt);
+  tr.schedule.h_cutoff = get<double>(t, "h_cutoff", tr.schedule.h_cutoff, wt);
+  tr.schedule.min_dv_px = get<double>(t, "min_dv_px", tr.schedule.min_dv_px, wt);
+  tr.schedule.clamp_nodes = get<bool>(t, "clamp_nodes", tr.schedule.clamp_nodes, wt);
+  tr.schedule.max_correction_rad = get<double>(t, "max_correction_rad", tr.schedule.max_correction_rad, wt);
+  a.snapshot_every = get<int>(t, "snapshot_every", a.snapshot_every, wt);
+
+  const YAML::Node ib = s["ibvs"] ? s["ibvs"] : YAML::Node(YAML::NodeType::Map);
+  a.ibvs_weights = vec6(numbers(ib, "weights", 6, {1, 1, 1, 1, 1, 1}, w + ".ibvs"));
+  a.relinearize_px = get<double>(ib, "relinearize_px", a.relinearize_px, w + ".ibvs");
+  if (a.law != "ksom" && a.law != "ibvs-global" && a.law != "ibvs-local")
+    throw rig::ConfigError(std::string(kFile) + ": " + w + ".law '" + a.law + "' is not ksom, ibvs-global or ibvs-local");
+  return a;
+}
+
+PlanarSettings load_planar_settings(const rig::Rig& rig, const YAML::Node& s) {
+  const std::string w = rig.name;
+  PlanarSettings p;
+  p.law = get<std::string>(s, "law", p.law, w);
+  if (p.law != "pd" && p.law != "pd-rbf")
+    throw rig::ConfigError(std::string(kFile) + ": " + w + ".law '" + p.law + "' is not pd or pd-rbf");
+  const auto t = numbers(s, "default_target_px", 2, {80, 15}, w);
+  p.default_target_px = {t[0], t[1]};
+  p.stale_after_s = get<double>(s, "stale_after_s", p.stale_after_s, w);
+  p.hold_decay_s = get<double>(s, "hold_decay_s", p.hold_decay_s, w);
+  p.max_dt_s = get<double>(s, "max_dt_s", p.max_dt_s, w);
+  const double fraction = get<double>(s, "torque_limit_fraction", 1.0, w);
+  PdRbfParams& q = p.params;
+  for (int i = 0; i < 2; ++i) {
+    const auto& j = rig.vertical2.joints.at(i);
+    q.torque_limit[i] = fraction * j.max_current * j.torque_constant;
+  }
+  q.rotation = rig.image_rotation;
+  const YAML::Node c = s["pd_rbf"] ? s["pd_rbf"] : YAML::Node(YAML::NodeType::Map);
+  const std::string wc = w + ".pd_rbf";
+  const auto kp = numbers(c, "kp", 2, {0.2, 0.2}, wc), kd = numbers(c, "kd", 2, {0.3, 0.3}, wc);
+  q.kp = Eigen::Vector2d(kp[0], kp[1]).asDiagonal();
+  q.kd = Eigen::Vector2d(kd[0], kd[1]).asDiagonal();
+  q.kw = get<double>(c, "kw", q.kw, wc);
+  q.kappa = get<double>(c, "kappa", q.kappa, wc);
+  q.mu = get<double>(c, "mu", q.mu, wc);
+  const auto l = numbers(c, "estimated_lengths", 2, {0.105, 0.105}, wc);
+  q.estimated_lengths = {l[0], l[1]};
+  const int n = get<int>(c, "rbf_neurons", 8, wc);
+  const auto first = numbers(c, "rbf_first_centre", 2, {100, 60}, wc);
+  const auto last = numbers(c, "rbf_last_centre", 2, {-100, -60}, wc);
+  q.centres = evenly_spaced({first[0], first[1]}, {last[0], last[1]}, n);
+  const auto widths = numbers(c, "rbf_widths", 2, {30, 20}, wc);
+  q.widths = {widths[0], widths[1]};
+  q.use_rbf = p.law == "pd-rbf";
+  return p;
+}
+
+}  // namespace ctrl

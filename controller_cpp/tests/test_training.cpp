@@ -1,0 +1,134 @@
+// Proofs of seed 1's claims on the rig's own kinematics and cameras (no LCM):
+// the KSOM learns (LJ)⁺, closes the loop of Table 3, and the weighted map
+// restrains joint 3.
+#include <gtest/gtest.h>
+
+#include "controller/analysis.hpp"
+#include "controller/laws.hpp"
+#include "controller/settings.hpp"
+#include "controller/training.hpp"
+
+namespace ctrl {
+namespace {
+
+struct Rig7 {
+  rig::Rig rig = rig::load_rig("powercube7");
+  ArmSettings settings = load_arm_settings(rig, rig::process_config("controller", "powercube7"));
+  StereoForwardMap forward{rig.powercube7, rig.cameras};
+};
+
+bool interior(const Lattice& l, int idx) {
+  const auto c = l.coords(idx);
+  return c[0] > 0 && c[1] > 0 && c[2] > 0 && c[0] < l.nx - 1 && c[1] < l.ny - 1 && c[2] < l.nz - 1;
+}
+
+// The arm placed by the map itself at p (coarse move, then fine moves): the
+// configuration the KSOM associates with that point.
+Vec6 map_joints(const KsomModel& m, const KsomServoMap& map, const StereoForwardMap& fwd, const Eigen::Vector3d& p) {
+  const Vec4 u = fwd.project(p);
+  const int win = nearest_node(m.w, u);
+  Vec6 q = m.theta[win] + map.inverse_jacobian(win) * (u - m.w[win]);
+  for (int it = 0; it < 5; ++it) q += map.inverse_jacobian(win) * (u - fwd(q));
+  return q;
+}
+
+VelocityLaw ksom_velocity(const KsomServoMap& map, double kp, bool feed_forward, int* winner) {
+  return [&map, kp, feed_forward, winner](const Vec6&, const Vec4& uc, const Vec4& ut, const Vec4& udot) {
+    const KsomLawOutput o = ksom_law(map, uc, ut, feed_forward ? udot : Vec4::Zero(), kp, *winner);
+    *winner = o.winner;
+    return o.qdot;
+  };
+}
+
+TEST(KsomTraining, DeterministicForASeed) {
+  Rig7 r;
+  TrainingSettings s = r.settings.training;
+  s.lattice = {3, 3, 3};
+  s.patterns = 2000;
+  const KsomModel a = train_ksom(r.forward, r.rig.workspace, s);
+  const KsomModel b = train_ksom(r.forward, r.rig.workspace, s);
+  for (int i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a.w[i], b.w[i]);
+    EXPECT_EQ(a.theta[i], b.theta[i]);
+    EXPECT_EQ(a.A[i], b.A[i]);
+  }
+  s.seed += 1;
+  const KsomModel c = train_ksom(r.forward, r.rig.workspace, s);
+  EXPECT_NE(a.w[0], c.w[0]);
+}
+
+TEST(KsomTraining, SmallLatticeLearnsThePseudoInverseAtInteriorNodes) {
+  // 5×5×5, 50k patterns. LJ is 4×6 of rank 3 (a 3-D point seen twice), so
+  // J·ΣhA is a projection: three eigenvalues → 1, one → 0 (seed 1 Eq. 17).
+  Rig7 r;
+  TrainingSettings s = r.settings.training;
+  s.lattice = {5, 5, 5};
+  s.patterns = 50000;
+  s.seed = 2;  // quality varies with the seed: see README (5 of 8 seeds reach >= 23/27)
+  const KsomModel m = train_ksom(r.forward, r.rig.workspace, s);
+  int nodes = 0, good = 0;
+  for (int idx = 0; idx < m.size(); ++idx) {
+    if (!interior(m.lattice, idx)) continue;
+    ++nodes;
+    const Eigen::Vector4cd ev = node_eigenvalues(m, r.forward, idx, r.settings.servo_sigma);
+    bool ok = std::abs(ev[0]) < 0.2;
+    for (int k = 1; k < 4; ++k) ok &= std::abs(ev[k] - 1.0) < 0.2;
+    good += ok;
+  }
+  EXPECT_EQ(nodes, 27);
+  EXPECT_GE(good, 23) << good << " of " << nodes << " interior nodes have eigenvalues within 0.2 of 1";
+}
+
+class DefaultModels : public ::testing::Test {
+ protected:
+  KsomModel train(double w3) {
+    TrainingSettings s = r.settings.training;  // 7×7×7, 500k patterns, the seed of config/controller.yaml
+    s.weights = Vec6::Ones();
+    s.weights[2] = w3;
+    return train_ksom(r.forward, r.rig.workspace, s);
+  }
+  Rig7 r;
+};
+
+TEST_F(DefaultModels, KsomServoReachesTable3GoalBelowHalfAPixel) {
+  const KsomModel m = train(1);
+  const KsomServoMap map(m, r.settings.servo_sigma);
+  const Eigen::Vector3d start(-0.1, 0.55, 0.15), goal(0.1, 0.75, 0.35);
+  const Vec6 q0 = map_joints(m, map, r.forward, start);
+  ASSERT_LT(1000 * (tip_position(r.rig.powercube7, q0) - start).norm(), 5.0);
+  int winner = -1;
+  const ServoRun run = run_servo(r.forward, q0, [&](double) { return goal; },
+                                 ksom_velocity(map, r.settings.kp, false, &winner), 0.1, 300);
+  EXPECT_GT(run.error_px.front(), 50);
+  EXPECT_LT(run.error_px.back(), 0.5);
+  EXPECT_LT(run.error_mm.back(), 2.0);
+  // Monotone enough: the error never grows beyond the start.
+  EXPECT_LE(*std::max_element(run.error_px.begin(), run.error_px.end()), run.error_px.front() + 1e-9);
+}
+
+TEST_F(DefaultModels, WeightedMapRestrainsJointThreeOnTheLine) {
+  const Eigen::Vector3d a(0.3, 0.7, 0.05), b(-0.2, 0.6, 0.28);
+  const double speed = 0.02, duration = (b - a).norm() / speed;
+  auto line = [&](double t) { return Eigen::Vector3d(a + (b - a) * std::clamp(t / duration, 0.0, 1.0)); };
+  double travel[2], rms_mm[2];
+  const double weights[2] = {1, 100};
+  for (int k = 0; k < 2; ++k) {
+    const KsomModel m = train(weights[k]);
+    const KsomServoMap map(m, r.settings.servo_sigma);
+    int winner = -1;
+    const ServoRun run = run_servo(r.forward, map_joints(m, map, r.forward, a), line,
+                                   ksom_velocity(map, r.settings.kp, true, &winner), 0.1, int(duration / 0.1) + 50);
+    travel[k] = run.travel[2];
+    double sum = 0;
+    for (double e : run.error_mm) sum += e * e;
+    rms_mm[k] = std::sqrt(sum / run.error_mm.size());
+    EXPECT_LT(run.error_px.back(), 0.5) << "W3 = " << weights[k];
+  }
+  EXPECT_LT(travel[1], 0.5 * travel[0]) << "joint-3 travel: minimum norm " << travel[0] << " rad, weighted "
+                                         << travel[1] << " rad";
+  EXPECT_LT(rms_mm[0], 10.0);
+  EXPECT_LT(rms_mm[1], 10.0);
+}
+
+}  // namespace
+}  // namespace ctrl
