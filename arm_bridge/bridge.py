@@ -263,6 +263,12 @@ class Bridge:
         return not_ok
 
     def _check_faults(self, now: float, not_ok: list[int]) -> None:
+        if not_ok:                # the polled words may be old: read the state of the modules at fault now
+            replies = self.driver.exchange([c.get_param(self.ids[k], c.P_STATE) for k in not_ok],
+                                           self.s.startup_timeout_s)
+            for k, reply in zip(not_ok, replies):
+                if isinstance(reply, c.ParamValue):
+                    self.words[k] = reply.value
         problems = []
         for k, (mid, j) in enumerate(zip(self.ids, self.joints)):
             silent = now - self.last_reply[k]

@@ -28,7 +28,6 @@ class ReplayConfig:
     argv: list[str]
     inputs: list[str]
     outputs: list[str]
-    carry_latest: set[str] = field(default_factory=set)   # inputs whose latest value before the start matters
     ignore: dict[str, set[str]] = field(default_factory=dict)  # wall-clock fields per output channel
 
     def answered(self, msg) -> list[tuple[str, int]]:
@@ -62,7 +61,6 @@ def replay_config(process: str, rig_name: str, law: str | None, model: str | Non
     rc = ControllerReplay("controller", argv,
                           inputs=[channel("features"), channel("status"), channel("target")],
                           outputs=[channel("command"), channel("controller_status")],
-                          carry_latest={channel("status"), channel("target"), channel("features")},
                           ignore={channel("controller_status"): {"utime", "step_ns"}})
     rc.answers = channel("status") if rig_name == "vertical2" else channel("features")
     return rc
@@ -80,9 +78,20 @@ def guess_law(log) -> str:
     raise ValueError(f"{log}: no CONTROLLER_STATUS to tell the law from; pass --law")
 
 
-def select_inputs(events, outputs, config: ReplayConfig):
-    """The recorded inputs the recorded process answered, from its first answer
-    to its last (plus, for latest-value inputs, the one just before)."""
+def first_heartbeat(events, name: str) -> int | None:
+    """Log time of the process's first PROCESS_STATUS: it has subscribed by then."""
+    for e in events:
+        if e.channel == channel("process_status"):
+            msg = decode(e.data)
+            if msg is not None and msg.name == name:
+                return e.timestamp
+    return None
+
+
+def select_inputs(events, outputs, config: ReplayConfig, started_at: int | None = None):
+    """The recorded inputs the recorded process received: from its start (its
+    first heartbeat, or its first answered input if that is earlier) to the
+    last input it answered."""
     seq_index = {}
     for i, e in enumerate(events):
         msg = decode(e.data)
@@ -93,12 +102,9 @@ def select_inputs(events, outputs, config: ReplayConfig):
     if not answered:
         raise ValueError(f"the log holds no {config.outputs[0]} answering a recorded input")
     start, end = min(answered), max(answered)
-    chosen = list(range(start, end + 1))
-    for ch in config.carry_latest:
-        before = [i for i in range(start) if events[i].channel == ch]
-        if before:
-            chosen.append(before[-1])
-    return [events[i] for i in sorted(set(chosen))]
+    if started_at is not None:
+        start = min(start, next((i for i, e in enumerate(events) if e.timestamp >= started_at), start))
+    return events[start:end + 1]
 
 
 def equal(a, b, tol: float) -> bool:
@@ -136,7 +142,7 @@ def run_process_replay(args) -> int:
     events = list(read_log(log))
     inputs = [e for e in events if e.channel in config.inputs]
     outputs = [e for e in events if e.channel in config.outputs]
-    chosen = select_inputs(inputs, outputs, config)
+    chosen = select_inputs(inputs, outputs, config, first_heartbeat(events, config.name))
     with tempfile.TemporaryDirectory(prefix="rig-replay-") as tmp:
         in_log, out_log = Path(tmp) / "in.lcmlog", Path(tmp) / "out.lcmlog"
         writer = lcm.EventLog(str(in_log), "w", overwrite=True)
