@@ -35,6 +35,10 @@ STOP_ORDER = ("controller", "vision_proc", "arm_bridge", "sim_arm", "logger")
 FAILURE_STOP_ORDER = ("arm_bridge", "controller", "vision_proc", "sim_arm", "logger")
 
 
+class StopRequested(Exception):
+    """SIGINT or SIGTERM reached the launcher."""
+
+
 class ProcessDied(RuntimeError):
     def __init__(self, proc: ManagedProcess, code: int):
         super().__init__(f"{proc.name} ({describe_exit(code)})")
@@ -105,6 +109,7 @@ class Rig:
         self.running: dict[str, int] = {}
         self.first_arm_status: float | None = None
         self.start_guard_s = start_guard_s
+        self.stop_signal: int | None = None
         self.lc.subscribe(channel("process_status"), self._on_status)
         self._status_sub = self.lc.subscribe(channel("status"), self._on_arm_status)
 
@@ -119,8 +124,21 @@ class Rig:
         if msg.state == rig.process_status_t.RUNNING:
             self.running[msg.name] = msg.pid
 
+    def on_signal(self, signum, _frame) -> None:
+        self.stop_signal = signum
+
+    def pump(self, ms: int) -> None:
+        try:
+            self.lc.handle_timeout(ms)
+        except OSError:            # a signal interrupted the wait
+            self.check()
+            raise
+        self.check()
+
     def check(self) -> None:
-        """Raises ProcessDied when any started process has exited."""
+        """Raises StopRequested after a signal, ProcessDied when any started process has exited."""
+        if self.stop_signal is not None:
+            raise StopRequested()
         for proc in self.procs.values():
             code = proc.exit_code()
             if code is not None:
@@ -129,8 +147,7 @@ class Rig:
     def wait(self, until, what: str) -> None:
         deadline = time.monotonic() + READY_TIMEOUT_S
         while not until():
-            self.lc.handle_timeout(50)
-            self.check()
+            self.pump(50)
             if time.monotonic() > deadline:
                 raise TimeoutError(f"{what} within {READY_TIMEOUT_S:.0f} s")
 
@@ -173,13 +190,9 @@ def launch(args, with_scenario: bool) -> int:
     say(f"run folder {run_dir}")
     procs = process_specs(args, run_dir, model)
     bus = Rig(procs, lcm_url(args.lcm_url), float(process_config("bridge", args.rig)["start_guard_s"]))
-    stop_requested = []
-
-    def on_signal(signum, _frame):
-        stop_requested.append(signum)
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, on_signal)
-    results, status = [], 0
+    signal.signal(signal.SIGINT, bus.on_signal)
+    signal.signal(signal.SIGTERM, bus.on_signal)
+    results, status, order = [], 0, STOP_ORDER
     try:
         bus.start(say)
         say("all processes running")
@@ -188,24 +201,27 @@ def launch(args, with_scenario: bool) -> int:
         else:
             say("rig is up; `make spy` to watch it, Ctrl-C to stop")
             while True:
-                bus.lc.handle_timeout(100)
-                bus.check()
+                bus.pump(100)
     except ProcessDied as died:
         print(f"\nrig: {died.proc.name} died ({describe_exit(died.code)}); stopping the rest. "
               f"Last lines of {died.proc.log_path}:", file=sys.stderr)
         print("\n".join("    " + line for line in died.proc.tail().splitlines()), file=sys.stderr)
-        bus.stop(FAILURE_STOP_ORDER)
-        say(f"stopped; logs in {run_dir}")
-        return 1
+        status, order = 1, FAILURE_STOP_ORDER
     except TimeoutError as exc:
         print(f"\nrig: {exc}; stopping", file=sys.stderr)
-        bus.stop(FAILURE_STOP_ORDER)
-        return 1
-    except KeyboardInterrupt:
+        status, order = 1, FAILURE_STOP_ORDER
+    except StopRequested:
         status = 130
         print("\nrig: interrupted; stopping", file=sys.stderr)
-    bus.stop()
-    say(f"stopped; logs in {run_dir}")
+    except BaseException:
+        order = FAILURE_STOP_ORDER
+        raise
+    finally:
+        # Whatever happened (a bug in the scenario included), nothing is left running.
+        bus.stop(order)
+        say(f"stopped; logs in {run_dir}")
+    if status:
+        return status
     if results:
         write_results(args, run_dir, results, rig_cfg)
     return status

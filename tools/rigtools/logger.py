@@ -20,6 +20,7 @@ from rigcommon.heartbeat import Heartbeat
 from rigcommon.netns import require_isolated
 
 from .lcm_tools import requested_recv_buf, socket_recv_buffers
+from .procs import die_with_parent
 from .messages import log_stats
 
 
@@ -67,7 +68,7 @@ def run(args) -> int:
         print(f"rig log: {binary} not found; run `make build`", file=sys.stderr)
         return 1
     logger = subprocess.Popen([str(binary), "--lcm-url", url, "--channels", args.channels, "--output", str(out)],
-                              stdout=subprocess.PIPE, text=True)
+                              stdout=subprocess.PIPE, text=True, preexec_fn=die_with_parent)
     if logger.stdout.readline().strip() != "ready":   # subscribed: from here on nothing is missed
         logger.wait()
         print(f"rig log: rig_logger failed to start (status {logger.returncode})", file=sys.stderr)

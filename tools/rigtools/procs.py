@@ -2,12 +2,22 @@
 with its output in a file (openpilot's manager / procman, minus respawn)."""
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+
+PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent() -> None:
+    """preexec_fn: the child gets SIGTERM if the launcher itself dies (even by
+    SIGKILL), so no process of the rig is ever orphaned."""
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 @dataclass
@@ -23,7 +33,7 @@ class ManagedProcess:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         out = open(self.log_path, "wb")
         self.proc = subprocess.Popen(self.argv, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     start_new_session=True, env=self.env)
+                                     start_new_session=True, env=self.env, preexec_fn=die_with_parent)
         out.close()
 
     @property

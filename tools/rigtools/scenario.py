@@ -20,7 +20,10 @@ from .tasks import TASKS, Positioning, Sample, SquareWave, TaskRecord, make_task
 PUBLISH_PERIOD_S = 0.02
 APPROACH_HOLD_S = 0.3
 POSITIONING_DWELL_S = 2.0
-WATCHED = ("features", "status", "truth", "command", "controller_status")
+# Only what the figures need: a Python subscriber to the 1 kHz status and
+# command streams of vertical2 falls behind and loses features too.
+WATCHED = ("features", "truth")
+CHECK_PERIOD_S = 0.05
 
 
 
@@ -45,6 +48,7 @@ class Scenario:
         self.reference = None      # vertical2: the current image set point
         self.seq = {}
         self.target_seq = 0
+        self._checked = 0.0
         self.origin = np.asarray(self.rig.image_frame.get("origin_px", [0, 0]), float)
         for key in WATCHED:
             sub = lc.subscribe(channel(key), self._on_message)
@@ -52,9 +56,7 @@ class Scenario:
 
     # -- inputs -------------------------------------------------------------
     def _on_message(self, ch, data):
-        decoders = {channel("features"): rig.vision_features_t, channel("status"): rig.joint_status_t,
-                    channel("truth"): rig.sim_truth_t, channel("command"): rig.joint_command_t,
-                    channel("controller_status"): rig.controller_status_t}
+        decoders = {channel("features"): rig.vision_features_t, channel("truth"): rig.sim_truth_t}
         try:
             msg = decoders[ch].decode(data)
         except Exception:
@@ -116,8 +118,14 @@ class Scenario:
     # -- the run --------------------------------------------------------------
     def pump(self, until: float, check) -> None:
         while (left := until - time.monotonic()) > 0:
-            self.lc.handle_timeout(max(1, int(min(left, 0.01) * 1000)))
-            check()
+            try:
+                self.lc.handle_timeout(max(1, int(min(left, 0.01) * 1000)))
+            except OSError:        # interrupted by a signal: let `check` say why
+                check()
+                raise
+            if time.monotonic() - self._checked > CHECK_PERIOD_S:
+                self._checked = time.monotonic()
+                check()
 
     def current_error(self) -> float | None:
         if self.features is None or self.features[1] is None:
