@@ -1,7 +1,7 @@
 """The whole rig in the private namespace, run by the launcher (issue 7 item 8):
-powercube7 ksom positioning converges within limits. (The vertical2 pd-rbf vs
-pd comparison through the whole rig is not stable yet, see issue 7; the law
-itself is proven in controller_cpp's tests.)"""
+powercube7 ksom positioning converges within limits. (vertical2 pd-rbf against
+pd through the whole rig is not yet stable in every run — issue 7 stays open;
+the laws themselves are proven in controller_cpp's tests.)"""
 import json
 import subprocess
 
@@ -27,3 +27,4 @@ def test_powercube7_ksom_positioning_converges_within_limits(tmp_path):
     assert r["min_joint_limit_margin_rad"] > 0 and r["max_joint_speed_ratio"] <= 1.0
     assert r["rms_error_mm"] is not None and r["max_error_px"] > 20   # it did move from start to goal
     assert "positioning" in proc.stdout and "paper" in proc.stdout
+

@@ -189,6 +189,9 @@ def launch(args, with_scenario: bool) -> int:
     run_dir = new_run_dir(Path(args.runs_dir))
     say(f"run folder {run_dir}")
     procs = process_specs(args, run_dir, model)
+    (run_dir / "rig.json").write_text(json.dumps(
+        {"command": sys.argv, "rig": args.rig, "law": args.law,
+         "processes": {name: p.argv for name, p in procs.items()}}, indent=1))
     bus = Rig(procs, lcm_url(args.lcm_url), float(process_config("bridge", args.rig)["start_guard_s"]))
     signal.signal(signal.SIGINT, bus.on_signal)
     signal.signal(signal.SIGTERM, bus.on_signal)

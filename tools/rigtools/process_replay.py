@@ -5,6 +5,7 @@ second, write-mode file instance — then compare its outputs with the outputs
 recorded in the log, field by field with a tolerance."""
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -64,6 +65,18 @@ def replay_config(process: str, rig_name: str, law: str | None, model: str | Non
                           ignore={channel("controller_status"): {"utime", "step_ns"}})
     rc.answers = channel("status") if rig_name == "vertical2" else channel("features")
     return rc
+
+
+def recorded_model(log: Path) -> str:
+    """The KSOM model the run used (the launcher's rig.json beside the log),
+    else the cached model of the current config."""
+    launch = log.parent / "rig.json"
+    if launch.exists():
+        argv = json.loads(launch.read_text())["processes"]["controller"]
+        if "--model" in argv:
+            return argv[argv.index("--model") + 1]
+    from .models import ensure_model
+    return str(ensure_model(guess_rig(log)))
 
 
 def guess_rig(log) -> str:
@@ -138,7 +151,8 @@ def run_process_replay(args) -> int:
     log = Path(args.log)
     rig_name = args.rig or guess_rig(log)
     law = args.law or (guess_law(log) if args.process == "controller" else None)
-    config = replay_config(args.process, rig_name, law, args.model)
+    model = args.model or (recorded_model(log) if law == "ksom" else None)
+    config = replay_config(args.process, rig_name, law, model)
     events = list(read_log(log))
     inputs = [e for e in events if e.channel in config.inputs]
     outputs = [e for e in events if e.channel in config.outputs]

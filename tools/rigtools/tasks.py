@@ -116,7 +116,7 @@ def make_task(rig_name: str, name: str, cfg: dict, overrides: dict | None = None
     if name in ("square-x", "square-y"):
         duration = float(o.get("duration") or c.get("duration_s", 20))
         return SquareWave(name, rig.target_t.IMAGE, np.asarray(c.get("start_px", c["center_px"]), float), duration,
-                          duration, approach_error_px=3.0, axis=int(c["axis"]),
+                          duration, approach_error_px=3.0, approach_timeout=8.0, axis=int(c["axis"]),
                           center=np.asarray(c["center_px"], float), amplitude=float(c["amplitude_px"]),
                           frequency=float(c["frequency_hz"]))
     raise KeyError(f"unknown task '{name}'")
