@@ -14,12 +14,13 @@ robot:
   # gravity torque at the start pose (1.06, 0.32 N·m) is 2.6x the largest PD torque of a
   # 15 px error (0.4 N·m): PD alone leaves a visible steady-state error.
   # Inertia about the centre of mass: the bar's m l²/12 plus the geared motor's
-  # rotor inertia reflected through the gear (about 0.008 kg·m² for a
+  # rotor inertia reflected through the gear (0.02 kg·m²; a PowerCube rotor of ~1e-5 kg·m² behind a
+  # 1:100 gear reflects ~0.1 kg·m², so this is on the light side for a
   # PowerCube-sized drive), lumped into the link it turns. Without it the
   # light second link oscillates against the loop delays at Kd = 0.3.
   links:
-    - {mass: 0.65, com: 0.105, inertia: 0.0104}
-    - {mass: 0.40, com: 0.105, inertia: 0.0095}
+    - {mass: 0.65, com: 0.105, inertia: 0.0264}
+    - {mass: 0.40, com: 0.105, inertia: 0.0215}
   # PowerCube modules in current (torque) mode: torque = k_t * current.
   joints:
     - {name: joint1, module_id: 1, min_deg: -170, max_deg: 170, max_velocity: 6.0, max_acceleration: 40.0, max_current: 10.0, torque_constant: 0.5, viscous_friction: 0.02}
