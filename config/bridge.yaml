@@ -3,7 +3,8 @@
 powercube7:
   cycle_hz: 100               # control cycle = ARM_STATUS rate
   ack_wait_fraction: 0.6      # wait at most this part of a cycle for the acks
-  module_timeout_s: 0.05      # no reply from a module for this long -> FAULT
+  module_timeout_s: 0.1       # no reply from a module for this long -> FAULT (the emulator on a
+                              # loaded 2-core machine can be descheduled for 60+ ms)
   command_timeout_s: 0.1      # bridge watchdog: no valid command -> zero velocity/current
   staleness_s: 0.5            # commands whose utime is older than this are rejected
   start_guard_s: 0.25         # Drake's start guard after the first status

@@ -20,7 +20,7 @@ from rigcommon.config import REPO_ROOT, channel, lcm_url, load_rig, process_conf
 from rigcommon.netns import isolation_problem
 
 from .messages import ChannelStats, read_log
-from .models import ensure_model
+from .models import analyze, ensure_model
 from .procs import ManagedProcess, describe_exit
 from .results import print_results
 from .scenario import Scenario, progress_printer
@@ -226,6 +226,8 @@ def launch(args, with_scenario: bool) -> int:
     if status:
         return status
     if results:
+        if model is not None:
+            analyze(model, args.rig, run_dir)
         write_results(args, run_dir, results, rig_cfg)
     return status
 

@@ -10,8 +10,24 @@ from rigcommon.config import REPO_ROOT, config_dir, fnv1a64, rig_file
 
 MODELS = REPO_ROOT / "build" / "models"
 KSOM_TRAIN = REPO_ROOT / "build" / "controller_cpp" / "ksom_train"
+KSOM_ANALYZE = REPO_ROOT / "build" / "controller_cpp" / "ksom_analyze"
 # Seed 1: W = I gives the minimum-norm map, W = diag(1, 1, 100, 1, 1, 1) restrains joint 3.
 WEIGHTINGS = {"min-norm": ["--weights", "1,1,1,1,1,1"], "weighted": ["--weights", "1,1,100,1,1,1"]}
+
+
+def snapshots_of(model: Path) -> Path:
+    """Seed 1 Fig. 3 data written while training: eigenvalues at the centre node."""
+    return model.with_suffix(".fig3.csv")
+
+
+def analyze(model: Path, rig_name: str, folder: Path) -> None:
+    """Seed 1 Figs. 3–5 as CSV into `folder` (for rig report)."""
+    subprocess.run([str(KSOM_ANALYZE), "--rig", rig_name, "--model", str(model),
+                    "--eigenvalues", str(folder / "ksom_eigenvalues.csv"),
+                    "--errors", str(folder / "ksom_centre_errors.csv")],
+                   check=True, stdout=subprocess.DEVNULL)
+    if snapshots_of(model).exists():
+        (folder / "ksom_training_eigenvalues.csv").write_bytes(snapshots_of(model).read_bytes())
 
 
 def model_key(rig_name: str, weighting: str = "min-norm") -> str:
@@ -27,7 +43,8 @@ def ensure_model(rig_name: str, say=print, weighting: str = "min-norm") -> Path:
         return path
     say(f"training a {weighting} KSOM for {rig_name} (cached as {path.name})")
     tmp = path.with_suffix(".part")
-    cmd = [str(KSOM_TRAIN), "--rig", rig_name, "--out", str(tmp), *WEIGHTINGS[weighting]]
+    cmd = [str(KSOM_TRAIN), "--rig", rig_name, "--out", str(tmp), "--snapshots", str(snapshots_of(path)),
+           *WEIGHTINGS[weighting]]
     result = subprocess.run(cmd, stdout=sys.stdout, stderr=sys.stderr)
     if result.returncode != 0:
         raise RuntimeError(f"ksom_train failed ({result.returncode}): {' '.join(cmd)}")

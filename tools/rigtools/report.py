@@ -151,21 +151,33 @@ def task_figures(folder: Path, rig, task: str, s) -> list[tuple[str, Path]]:
 
 
 def ksom_figures(folder: Path) -> list[tuple[str, Path]]:
-    """Seed 1 Figs 3–5 from ksom_analyze CSVs placed in the run folder."""
+    """Seed 1 Figs 3–5 from the CSVs of ksom_train --snapshots and ksom_analyze."""
     out = []
-    for csv, title in (("eigen_training.csv", "KSOM: eigenvalues of J·ΣhA at the centre node during training"),
-                       ("eigen_nodes.csv", "KSOM: eigenvalues at every node after training"),
-                       ("positioning_nodes.csv", "KSOM: positioning error at each node centre")):
-        file = folder / csv
-        if not file.exists():
-            continue
-        data = np.genfromtxt(file, delimiter=",", names=True)
+    ev = [f"ev{k}_re" for k in range(4)]
+    file = folder / "ksom_training_eigenvalues.csv"
+    if file.exists():
+        d = np.genfromtxt(file, delimiter=",", names=True)
         fig, ax = plt.subplots(figsize=(7, 3.5))
-        cols = data.dtype.names
-        x = data[cols[0]]
-        for c in cols[1:]:
-            ax.plot(x, data[c], ".", markersize=3, label=c)
-        ax.set(xlabel=cols[0], title=title)
+        for c in ev:
+            ax.plot(d["patterns"], d[c], ".", markersize=2, label=c.replace("_re", ""))
+        ax.set(xlabel="training patterns", ylabel="Re λ", ylim=(-0.5, 2.0),
+               title="Fig. 3: eigenvalues of J·W^-1/2·ΣhA at the centre node during training")
         ax.legend(fontsize=7)
-        out.append((title, save(fig, folder, csv.replace(".csv", ".png"))))
+        out.append(("KSOM eigenvalues during training (Fig. 3)", save(fig, folder, "ksom-fig3.png")))
+    file = folder / "ksom_eigenvalues.csv"
+    if file.exists():
+        d = np.genfromtxt(file, delimiter=",", names=True)
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        for c in ev:
+            ax.plot(np.arange(len(d)), d[c], ".", markersize=3, label=c.replace("_re", ""))
+        ax.set(xlabel="node", ylabel="Re λ", ylim=(-0.5, 2.0), title="Fig. 4: eigenvalues at every node after training")
+        ax.legend(fontsize=7)
+        out.append(("KSOM eigenvalues at every node (Fig. 4)", save(fig, folder, "ksom-fig4.png")))
+    file = folder / "ksom_centre_errors.csv"
+    if file.exists():
+        d = np.genfromtxt(file, delimiter=",", names=True)
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        ax.semilogy(np.arange(len(d)), d["fine_mm"], ".", markersize=3)
+        ax.set(xlabel="node", ylabel="error (mm)", title="Fig. 5: positioning error at each node centre")
+        out.append(("KSOM positioning error at the node centres (Fig. 5)", save(fig, folder, "ksom-fig5.png")))
     return out
