@@ -1,5 +1,6 @@
 """The launcher stops the rest when a process dies, names it and exits non-zero
 (issue 7 item 8), and stops everything cleanly on Ctrl-C."""
+import json
 import os
 import signal
 import subprocess
@@ -52,3 +53,16 @@ def test_sigint_stops_everything_cleanly(tmp_path):
         assert subprocess.run(["kill", "-0", str(pid)], capture_output=True).returncode != 0
     meta = (tmp_path / "latest" / "rig.lcmlog.json").read_text()
     assert '"lost"' in meta                 # the logger flushed and summarised
+
+
+def test_scenario_runs_against_a_rig_that_is_up(tmp_path):
+    proc = start_up(tmp_path)
+    try:
+        out = subprocess.run([RIG, "scenario", "--rig", "powercube7", "--law", "ibvs-global", "--task", "positioning",
+                              "--json", str(tmp_path / "results.json")], capture_output=True, text=True, timeout=300)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    (r,) = json.loads((tmp_path / "results.json").read_text())
+    assert r["task"] == "positioning" and r["law"] == "ibvs-global" and r["final_error_px"] <= 0.5, r

@@ -49,6 +49,8 @@ def add_arguments(parser, scenario: bool = True) -> None:
     parser.add_argument("--rig", default="powercube7", choices=list(TASKS))
     parser.add_argument("--law", help="ksom, ibvs-global, ibvs-local (powercube7); pd-rbf, pd (vertical2)")
     parser.add_argument("--model", help="KSOM model file (default: trained on demand, cached by config hash)")
+    parser.add_argument("--feed-forward", action="store_true",
+                        help="7-DOF: feed the target's image velocity forward (θ̇ = ΣhA(u̇_t + Kp e))")
     parser.add_argument("--runs-dir", default=str(REPO_ROOT / "runs"), help="where run folders go")
     parser.add_argument("--lcm-url", help="LCM URL for every process")
     if scenario:
@@ -90,6 +92,8 @@ def process_specs(args, run_dir: Path, model: Path | None) -> dict[str, ManagedP
     controller = [str(BUILD / "controller_cpp" / "controller"), "--rig", args.rig, "--law", law, *url]
     if model is not None:
         controller += ["--model", str(model)]
+    if getattr(args, "feed_forward", False):
+        controller.append("--feed-forward")
     argv = {
         "logger": [str(VENV_BIN / "rig"), "log", "-o", str(run_dir / "rig.lcmlog"), *url],
         "sim_arm": [str(VENV_BIN / "sim_arm"), "--rig", args.rig, *url],
