@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import curses
 import json
+import sys
 import time
 
 import lcm
@@ -42,6 +43,9 @@ def run(args) -> int:
         rows = model.rows(time.monotonic())
         print(json.dumps(rows, indent=1) if args.json else "\n".join(format_table(rows)))
         return 0
+    if not (sys.stdin.isatty() and sys.stdout.isatty()):
+        print("rig spy: the live view needs a terminal; use --once S [--json] otherwise", file=sys.stderr)
+        return 2
     curses.wrapper(lambda screen: ui(screen, lc, model))
     return 0
 

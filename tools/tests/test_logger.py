@@ -82,10 +82,12 @@ def test_logger_reports_sequence_gaps_and_filters_channels(tmp_path):
 
 def test_log_is_readable_by_lcm_logplayer(tmp_path):
     log = tmp_path / "play.lcmlog"
-    ev = lcm.EventLog(str(log), "w", overwrite=True)
+    proc, lc = start_logger(log)
     for i in range(50):
-        ev.write_event(1_000_000 + 1000 * i, "TARGET", target(i))
-    ev.close()
+        lc.publish("TARGET", target(i))
+        time.sleep(0.002)
+    time.sleep(0.3)
+    stop_logger(proc)
     lc = lcm.LCM(lcm_url())
     got = []
     lc.subscribe("TARGET", lambda ch, data: got.append(rig.target_t.decode(data).seq))
