@@ -69,18 +69,6 @@ class SimSettings:
         return out
 
 
-def image_point_on_plane(camera, pixel, plane_normal=(0, 1, 0), plane_offset=0.0) -> np.ndarray:
-    """World point where the ray through raw pixel (u, v) meets the plane n·x = offset
-    (the camera's distortion is ignored: the rig's cameras have none)."""
-    u, v = pixel
-    ray_cam = np.array([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, 1.0])
-    ray = camera.rotation.T @ ray_cam
-    origin = camera.position
-    n = np.asarray(plane_normal, dtype=float)
-    s = (plane_offset - n @ origin) / (n @ ray)
-    return origin + s * ray
-
-
 def centred_to_raw(rig, centred) -> np.ndarray:
     """Seed 2's centred image coordinates to raw pixel coordinates (vertical2)."""
     frame = rig.image_frame or {}
@@ -96,7 +84,7 @@ def initial_joints(rig, settings: SimSettings) -> np.ndarray:
             raise ConfigError(f"sim.yaml: initial_deg needs {len(rig.joints)} values")
         return q
     if isinstance(rig.robot, Vertical2) and settings.initial_px is not None:
-        p = image_point_on_plane(rig.cameras[0], centred_to_raw(rig, settings.initial_px))
+        p = rig.cameras[0].point_on_plane(centred_to_raw(rig, settings.initial_px))
         try:
             return rig.robot.inverse(p[0], p[2])
         except ValueError as exc:
@@ -255,7 +243,7 @@ class Simulator:
             self.world.set_target(values)
         elif ok and msg.kind == rigtypes.target_t.IMAGE and msg.n == 2 and isinstance(self.rig.robot, Vertical2):
             self.target_image = centred_to_raw(self.rig, values)
-            self.target_world = image_point_on_plane(self.rig.cameras[0], self.target_image)
+            self.target_world = self.rig.cameras[0].point_on_plane(self.target_image)
         else:
             self.targets_rejected += 1
             return False

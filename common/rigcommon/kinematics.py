@@ -249,6 +249,14 @@ class Camera:
         dn = np.array([[1 / z, 0, -x / (z * z)], [0, 1 / z, -y / (z * z)]])
         return np.diag([self.fx, self.fy]) @ jd @ dn @ self.rotation
 
+    def point_on_plane(self, pixel, plane_normal=(0, 1, 0), plane_offset: float = 0.0) -> np.ndarray:
+        """World point where the ray through a pixel meets the plane n·x = offset
+        (distortion ignored: the rig's cameras have none)."""
+        ray = self.rotation.T @ np.array([(pixel[0] - self.cx) / self.fx, (pixel[1] - self.cy) / self.fy, 1.0])
+        origin = self.position
+        n = np.asarray(plane_normal, dtype=float)
+        return origin + ray * ((plane_offset - n @ origin) / (n @ ray))
+
     def in_image(self, pixel, margin: float = 0.0) -> bool:
         u, v = pixel
         return margin - 0.5 <= u <= self.width - 0.5 - margin and margin - 0.5 <= v <= self.height - 0.5 - margin

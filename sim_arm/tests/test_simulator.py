@@ -7,7 +7,7 @@ import pytest
 
 import rig as rigtypes
 from rigcommon.config import ConfigError, load_rig, process_config
-from sim_arm.simulator import (SimSettings, Simulator, centred_to_raw, image_point_on_plane,
+from sim_arm.simulator import (SimSettings, Simulator, centred_to_raw,
                                initial_joints, parse_windows)
 
 
@@ -40,7 +40,7 @@ def test_vertical2_starts_at_the_task_start_pixel(vertical2):
 def test_back_projection(powercube7):
     cam = powercube7.cameras[0]
     p = np.array([0.1, 0.5, 0.2])
-    q = image_point_on_plane(cam, cam.project(p), plane_normal=(0, 1, 0), plane_offset=0.5)
+    q = cam.point_on_plane(cam.project(p), plane_normal=(0, 1, 0), plane_offset=0.5)
     assert q == pytest.approx(p, abs=1e-9)
 
 

@@ -1,26 +1,9 @@
-"""Locating LCM's own programs in the wheel, and socket-buffer checks."""
+"""Socket-buffer checks of LCM subscribers."""
 from __future__ import annotations
 
 import re
 import subprocess
-import sysconfig
-from pathlib import Path
 from urllib.parse import parse_qs, urlparse
-
-WHEEL_ROOT = Path(sysconfig.get_paths()["purelib"])
-
-
-def lcm_program(name: str) -> Path:
-    """The real binary (site-packages/bin), not the venv's Python wrapper, which
-    ignores SIGINT in the background and orphans the program on SIGTERM."""
-    path = WHEEL_ROOT / "bin" / name
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: not found; is the lcm wheel installed (make setup)?")
-    return path
-
-
-def lcm_jar() -> Path:
-    return WHEEL_ROOT / "share" / "java" / "lcm.jar"
 
 
 def requested_recv_buf(url: str) -> int | None:

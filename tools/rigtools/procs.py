@@ -6,7 +6,6 @@ import ctypes
 import os
 import signal
 import subprocess
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -81,9 +80,3 @@ def describe_exit(code: int) -> str:
             return f"killed by signal {-code}"
     return f"exit status {code}"
 
-
-def wait_all_stopped(procs: list[ManagedProcess], timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    for p in procs:
-        while p.exit_code() is None and time.monotonic() < deadline:
-            time.sleep(0.05)

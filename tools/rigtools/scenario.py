@@ -28,14 +28,6 @@ CHECK_PERIOD_S = 0.05
 
 
 
-def plane_point(camera, pixel) -> np.ndarray:
-    """World point on the plane y = 0 seen at a pixel (distortion ignored)."""
-    ray_cam = np.array([(pixel[0] - camera.cx) / camera.fx, (pixel[1] - camera.cy) / camera.fy, 1.0])
-    ray = camera.rotation.T @ ray_cam
-    origin = camera.position
-    return origin + ray * (-origin[1] / ray[1])
-
-
 class Scenario:
     def __init__(self, lc: lcm.LCM, rig_name: str, law: str, progress=None):
         self.lc, self.rig = lc, load_rig(rig_name)
@@ -97,7 +89,7 @@ class Scenario:
             return None
         tip = np.array(self.truth.tip)
         if self.rig.name == "vertical2":
-            goal = plane_point(self.rig.cameras[0], self.reference + self.origin)
+            goal = self.rig.cameras[0].point_on_plane(self.reference + self.origin)
         else:
             goal = np.array(self.truth.target)
         return 1000.0 * float(np.linalg.norm(tip - goal))
