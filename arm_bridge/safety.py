@@ -32,6 +32,7 @@ class Settings:
     current_scale: float = 1.0
     limit_braking_gain: float = 5.0
     limit_deceleration_fraction: float = 0.5
+    overspeed_fraction: float = 0.8   # current mode: no push along the motion above this share of max velocity
     velocity_filter: float = 0.3
     poll: tuple = ("velocity", "current")
     polls_per_cycle: int = 14
@@ -178,7 +179,9 @@ class SafetyBoundary:
       leaves the module's own deceleration slack and d' = d − 2T·|q̇| takes off
       the distance travelled during the loop's latency (ack and cycle);
     * current / torque (torque / k_t): clip to ±max_current; beyond the margin
-      an outward current is cut and outward motion braked (−gain·q̇);
+      an outward current is cut and outward motion braked (−gain·q̇); above
+      overspeed_fraction of max_velocity no current along the motion, above
+      max_velocity a braking current −gain·(q̇ − v_max);
     * position: the target clipped into the margin;
     * watchdog: no valid command for command_timeout_s → zero velocity
       (velocity mode), zero current (torque/current mode), hold (position).
@@ -248,5 +251,11 @@ class SafetyBoundary:
                 x = min(x, 0.0, -g * vel) if vel > 0 else min(x, 0.0)
             elif pos < lim.lo:
                 x = max(x, 0.0, -g * vel) if vel < 0 else max(x, 0.0)
+            # Table 1 velocity limits hold in current mode too: no current along
+            # the motion near the limit, braking current beyond it.
+            if abs(vel) > self.s.overspeed_fraction * lim.max_velocity and x * vel > 0:
+                x = 0.0
+            if abs(vel) > lim.max_velocity:
+                x = -g * (vel - math.copysign(lim.max_velocity, vel))
             out.append(max(-lim.max_current, min(lim.max_current, x)))
         return out

@@ -130,6 +130,16 @@ def test_current_clamped_torque_converted_and_braked_beyond_margin():
     assert p.values == [0.0, 1.0]
 
 
+def test_current_mode_keeps_the_velocity_limit():
+    b = SafetyBoundary(limits(), settings())
+    # max_velocity 2: at 1.5 rad/s a push along the motion is fine, at 1.8 it is cut,
+    # a push against it stays; beyond 2 rad/s a braking current comes back.
+    p = b.plan(0.0, cmd([1.0, 1.0], mode=CUR), 0.0, [0, 0], [1.5, 1.8])
+    assert p.values == [1.0, 0.0]
+    p = b.plan(0.0, cmd([-1.0, 1.0], mode=CUR), 0.0, [0, 0], [1.8, -2.4])
+    assert p.values == [-1.0, pytest.approx(5.0 * 0.4)]
+
+
 def test_position_targets_clipped():
     b = SafetyBoundary(limits(), settings())
     p = b.plan(0.0, cmd([3.0, -0.5], mode=POS), 0.0, [0, 0], [0, 0])
