@@ -2,13 +2,8 @@
 with pybullet's CPU renderer (ER_TINY_RENDERER), pixel-exact with
 Camera.project: pixel (u, v) of the image has its centre at the projection u, v.
 
-OpenCV camera frame: x right, y down, z forward. OpenGL eye frame: x right,
-y up, z backward, so view = diag(1, -1, -1, 1) · [R t]. TinyRenderer samples
-pixel column i at viewport x = i and row r (rows returned top first) at
-viewport y = H - 1 - r (measured: a centred mapping is off by half a pixel),
-so for pixel centres at the projection u, v:
-    x_ndc = 2 u / W - 1,   y_ndc = 1 - 2 (v + 1) / H.
-pybullet takes both matrices as 16 floats in column-major order.
+The view and projection matrices are the simulator's (sim_arm.camera_render),
+so calibration images and rig images share one OpenCV → OpenGL mapping.
 
 Anti-aliasing: render `supersample`× larger with fx·s, cx' = s (cx + 0.5) - 0.5
 and average s×s blocks: the result is the area-sampled image of the camera.
@@ -20,25 +15,8 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 
-
-def projection_matrix(fx, fy, cx, cy, width, height, near=0.05, far=20.0) -> list[float]:
-    m = np.zeros((4, 4))
-    m[0, 0] = 2 * fx / width
-    m[0, 2] = 1 - 2 * cx / width
-    m[1, 1] = 2 * fy / height
-    m[1, 2] = 2 * (cy + 1) / height - 1
-    m[2, 2] = -(far + near) / (far - near)
-    m[2, 3] = -2 * far * near / (far - near)
-    m[3, 2] = -1
-    return m.T.reshape(-1).tolist()  # column-major
-
-
-def view_matrix(rotation, translation) -> list[float]:
-    rt = np.eye(4)
-    rt[:3, :3] = np.asarray(rotation, dtype=float)
-    rt[:3, 3] = np.asarray(translation, dtype=float)
-    gl = np.diag([1.0, -1.0, -1.0, 1.0]) @ rt
-    return gl.T.reshape(-1).tolist()
+# One OpenCV → OpenGL mapping for the whole rig: the simulator's.
+from sim_arm.camera_render import projection_matrix, view_matrix
 
 
 def render_image(client: int, camera, supersample: int = 1, flat: bool = False,
@@ -50,9 +28,8 @@ def render_image(client: int, camera, supersample: int = 1, flat: bool = False,
         raise ValueError(f"camera {camera.name}: render_image does not model lens distortion")
     s = int(supersample)
     w, h = camera.width * s, camera.height * s
-    proj = projection_matrix(camera.fx * s, camera.fy * s, s * (camera.cx + 0.5) - 0.5,
-                             s * (camera.cy + 0.5) - 0.5, w, h)
-    view = view_matrix(camera.rotation, camera.translation)
+    proj = projection_matrix(camera, near=0.05, far=20.0, scale=s)
+    view = view_matrix(camera)
     light = dict(lightAmbientCoeff=1.0, lightDiffuseCoeff=0.0, lightSpecularCoeff=0.0) if flat else {}
     _, _, rgba, _, seg = p.getCameraImage(w, h, viewMatrix=view, projectionMatrix=proj,
                                         renderer=p.ER_TINY_RENDERER, shadow=0,
