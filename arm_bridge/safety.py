@@ -46,11 +46,8 @@ class Settings:
 
     @classmethod
     def from_config(cls, cfg: dict, where: str = "config/bridge.yaml") -> "Settings":
-        from rigcommon.config import ConfigError
-        known = set(cls.__dataclass_fields__)
-        unknown = set(cfg) - known
-        if unknown:
-            raise ConfigError(f"{where}: unknown keys {sorted(unknown)}")
+        from rigcommon.config import ConfigError, reject_unknown_keys
+        reject_unknown_keys(cls, cfg, where)
         values = dict(cfg)
         if "poll" in values:
             values["poll"] = tuple(values["poll"])

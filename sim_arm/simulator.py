@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import rig as rigtypes
-from rigcommon.config import ConfigError
+from rigcommon.config import ConfigError, reject_unknown_keys
 from rigcommon.kinematics import PowerCube7, Vertical2
 
 from .camera_render import SensorEffects
@@ -51,10 +51,7 @@ class SimSettings:
 
     @classmethod
     def from_config(cls, cfg: dict, where: str = "config/sim.yaml") -> "SimSettings":
-        known = set(cls.__dataclass_fields__)
-        unknown = set(cfg) - known
-        if unknown:
-            raise ConfigError(f"{where}: unknown keys {sorted(unknown)}")
+        reject_unknown_keys(cls, cfg, where)
         kw = dict(cfg)
         kw["sensor"] = SensorEffects.from_config(cfg.get("sensor"))
         try:

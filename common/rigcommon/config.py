@@ -51,6 +51,13 @@ def process_config(name: str, rig: str) -> dict[str, Any]:
     return data[rig]
 
 
+def reject_unknown_keys(settings_class, cfg: dict, where: str) -> None:
+    """Per-process settings are dataclasses: a key that is not a field is a typo."""
+    unknown = set(cfg) - set(settings_class.__dataclass_fields__)
+    if unknown:
+        raise ConfigError(f"{where}: unknown keys {sorted(unknown)}")
+
+
 def fnv1a64(data: bytes) -> int:
     """FNV-1a, 64 bit: the config hash both C++ and Python compute."""
     h = 0xCBF29CE484222325
