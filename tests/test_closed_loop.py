@@ -1,8 +1,6 @@
 """The whole rig in the private namespace, run by the launcher (issue 7 item 8):
-powercube7 ksom positioning converges within limits. vertical2 pd-rbf against
-pd through the whole rig is not yet in the suite: about one run in four has a
-violent joint-2 oscillation burst (speeds 4x the limit) from which it recovers
-— issue 7 stays open; the laws themselves are proven in controller_cpp's tests."""
+powercube7 ksom positioning converges within limits; vertical2 pd-rbf follows
+a square wave with a smaller steady-state error than pd, within limits."""
 import json
 import subprocess
 
@@ -30,3 +28,14 @@ def test_powercube7_ksom_positioning_converges_within_limits(tmp_path):
     assert "positioning" in proc.stdout and "paper" in proc.stdout
 
 
+
+
+def test_vertical2_rbf_compensation_beats_pd(tmp_path):
+    steady = {}
+    for law in ("pd-rbf", "pd"):
+        (r,), _ = run_rig(tmp_path / law, "--rig", "vertical2", "--law", law, "--task", "square-y", "--duration", "14")
+        assert r["min_joint_limit_margin_rad"] > 0 and r["max_joint_speed_ratio"] <= 1.0, r
+        assert r["rise_time_s"] is not None or law == "pd", r
+        steady[law] = r["steady_state_error_px"]
+    # Gravity leaves pd tens of pixels short (33 px measured); the RBF term removes most of it (4 px).
+    assert steady["pd"] > 15 and steady["pd-rbf"] < 0.5 * steady["pd"], steady

@@ -22,9 +22,13 @@ robot:
     - {mass: 0.65, com: 0.105, inertia: 0.0264}
     - {mass: 0.40, com: 0.105, inertia: 0.0215}
   # PowerCube modules in current (torque) mode: torque = k_t * current.
+  # viscous_friction (N·m·s/rad) is that of a geared drive: 0.2 damps joint 2
+  # against the 20–60 ms visual delay; with 0.02 about one square-wave run in
+  # five burst into a joint-2 oscillation above the velocity limit (gravity
+  # steady state is unchanged: the friction vanishes at rest).
   joints:
-    - {name: joint1, module_id: 1, min_deg: -170, max_deg: 170, max_velocity: 6.0, max_acceleration: 40.0, max_current: 10.0, torque_constant: 0.5, viscous_friction: 0.02}
-    - {name: joint2, module_id: 2, min_deg: -170, max_deg: 170, max_velocity: 6.0, max_acceleration: 40.0, max_current: 10.0, torque_constant: 0.5, viscous_friction: 0.02}
+    - {name: joint1, module_id: 1, min_deg: -170, max_deg: 170, max_velocity: 6.0, max_acceleration: 40.0, max_current: 10.0, torque_constant: 0.5, viscous_friction: 0.2}
+    - {name: joint2, module_id: 2, min_deg: -170, max_deg: 170, max_velocity: 6.0, max_acceleration: 40.0, max_current: 10.0, torque_constant: 0.5, viscous_friction: 0.2}
   led_radius: 0.008
   # Elbow branch for the start pose: q2 < 0 ("elbow up").
   elbow: up

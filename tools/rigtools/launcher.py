@@ -39,6 +39,10 @@ class StopRequested(Exception):
     """SIGINT or SIGTERM reached the launcher."""
 
 
+class BridgeFaulted(RuntimeError):
+    """arm_bridge reported FAULT (modules halted): the run cannot go on."""
+
+
 class ProcessDied(RuntimeError):
     def __init__(self, proc: ManagedProcess, code: int):
         super().__init__(f"{proc.name} ({describe_exit(code)})")
@@ -114,6 +118,9 @@ class Rig:
         self.first_arm_status: float | None = None
         self.start_guard_s = start_guard_s
         self.stop_signal: int | None = None
+        self.bridge_fault: str | None = None
+        self.fail_on_fault = True
+        self._seen_fault = ""
         self.lc.subscribe(channel("process_status"), self._on_status)
         self._status_sub = self.lc.subscribe(channel("status"), self._on_arm_status)
 
@@ -127,6 +134,8 @@ class Rig:
             return
         if msg.state == rig.process_status_t.RUNNING:
             self.running[msg.name] = msg.pid
+        if msg.name == "arm_bridge" and msg.message.startswith("FAULT") and msg.message != self._seen_fault:
+            self.bridge_fault = self._seen_fault = msg.message
 
     def on_signal(self, signum, _frame) -> None:
         self.stop_signal = signum
@@ -143,6 +152,8 @@ class Rig:
         """Raises StopRequested after a signal, ProcessDied when any started process has exited."""
         if self.stop_signal is not None:
             raise StopRequested()
+        if self.bridge_fault is not None and self.fail_on_fault:
+            raise BridgeFaulted(self.bridge_fault)
         for proc in self.procs.values():
             code = proc.exit_code()
             if code is not None:
@@ -207,12 +218,20 @@ def launch(args, with_scenario: bool) -> int:
             results = run_scenario(args, bus, rig_cfg)
         else:
             say("rig is up; `make spy` to watch it, Ctrl-C to stop")
+            bus.fail_on_fault = False   # `rig up`: the user may RESET_FAULT and go on
             while True:
                 bus.pump(100)
+                if bus.bridge_fault:
+                    say(f"arm_bridge: {bus.bridge_fault}")
+                    bus.bridge_fault = None
     except ProcessDied as died:
         print(f"\nrig: {died.proc.name} died ({describe_exit(died.code)}); stopping the rest. "
               f"Last lines of {died.proc.log_path}:", file=sys.stderr)
         print("\n".join("    " + line for line in died.proc.tail().splitlines()), file=sys.stderr)
+        status, order = 1, FAILURE_STOP_ORDER
+    except BridgeFaulted as exc:
+        print(f"\nrig: arm_bridge reported a fault, the arm is halted: {exc}\n"
+              f"rig: stopping; see {procs['arm_bridge'].log_path}", file=sys.stderr)
         status, order = 1, FAILURE_STOP_ORDER
     except TimeoutError as exc:
         print(f"\nrig: {exc}; stopping", file=sys.stderr)
