@@ -8,8 +8,9 @@ powercube7:
   # Proportional gain of θ̇ = Kp (ΣhA) e, s⁻¹. Seed 1 §7.2 gives Kp = 0.05 at
   # 0.1 s sampling: read literally a 20 s time constant (kp_paper, `--kp paper`);
   # read per sample (Δθ = Kp ΣhA e every 0.1 s) it is 0.5 s⁻¹. The default
-  # 1.0 s⁻¹ (1 s time constant) is stable with margin at 30 Hz features.
-  kp: 1.0
+  # 3 s⁻¹ (0.33 s time constant) is stable at 30 Hz features with ~40 ms
+  # delay (measured: positioning 0.047 px, settled in 2.4 s); 8 s⁻¹ diverged.
+  kp: 3.0
   kp_paper: 0.05
   # Feed-forward of the target's image velocity: θ̇ = ΣhA (u̇_t + Kp e).
   feed_forward: false
