@@ -10,7 +10,7 @@ PYTHON ?= python3
 RIG ?= powercube7
 JOBS ?= $(shell nproc)
 
-.PHONY: setup build test test-python test-cpp run up spy lcm-spy clean help
+.PHONY: setup build test test-python test-cpp run run-distributed up spy lcm-spy bench reproduce clean help
 
 help:
 	@echo "make run     set up, build, start the rig and run the default scenario"
@@ -19,6 +19,8 @@ help:
 	@echo "make build   CMake build of all C++ and of the message types (C++, Python, Java)"
 	@echo "make up      start the rig and keep it running until Ctrl-C (RIG=powercube7|vertical2)"
 	@echo "make spy     terminal monitor of the running rig; make lcm-spy: LCM's own spy (needs a display)"
+	@echo "make bench   every benchmark, repeated; rewrites bench/RESULTS.md (REPEATS=3)"
+	@echo "make reproduce  both papers' experiments; writes reproduction/REPORT.md"
 
 setup: $(VENV)/.setup-done
 	@tools/setup-system
@@ -53,6 +55,9 @@ LAW ?= $(LAW_$(RIG))
 run: build
 	$(ISOLATE) $(VENV)/bin/rig run --rig $(RIG) --law $(LAW) $(ARGS)
 
+run-distributed: build
+	$(ISOLATE) $(VENV)/bin/rig run-distributed --rig $(RIG) --law $(LAW) $(or $(ARGS),--task positioning)
+
 up: build
 	$(ISOLATE) $(VENV)/bin/rig up --rig $(RIG) --law $(LAW) $(ARGS)
 
@@ -62,6 +67,14 @@ spy:
 lcm-spy:
 	tools/attach env CLASSPATH=$(BUILD)/rig_lcmtypes.jar $(VENV)/bin/lcm-spy \
 	    --lcm-url="$$($(PY) -c 'from rigcommon.config import lcm_url; print(lcm_url())')"
+
+REPEATS ?= 3
+
+bench: build
+	$(ISOLATE) $(PY) bench/run_all.py --repeats $(REPEATS) $(ARGS)
+
+reproduce: build
+	$(ISOLATE) $(VENV)/bin/rig reproduce $(ARGS)
 
 clean:
 	rm -rf $(BUILD)

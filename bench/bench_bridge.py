@@ -14,6 +14,7 @@ overruns, reply timeouts and late replies.
 from __future__ import annotations
 
 import argparse
+import json
 import dataclasses
 import os
 import platform
@@ -148,11 +149,16 @@ def main() -> int:
     print("| rig | modules | target Hz | achieved Hz | period error p50 ms | p99 ms | overruns | "
           "reply timeouts | late replies | frames | final state |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
+    result = {}
     for rig_name, hz in (("powercube7", 100.0), ("powercube7", 1000.0), ("vertical2", 1000.0)):
         m = measure(rig_name, hz, args.seconds, args.bitrate)
+        key = f"{rig_name}_{hz:g}hz"
+        result.update({f"{key}_achieved_hz": m["achieved_hz"], f"{key}_p50_ms": m["p50_ms"],
+                       f"{key}_p99_ms": m["p99_ms"], f"{key}_ok": float(m["state"] == "OK")})
         print(f"| {m['rig']} | {m['n']} | {m['target_hz']:g} | {m['achieved_hz']:.1f} | {m['p50_ms']:.3f} | "
               f"{m['p99_ms']:.3f} | {m['overruns']} | {m['timeouts']} | {m['late']} | {m['frames']} | "
               f"{m['state']} |", flush=True)
+    print("RESULT " + json.dumps(result))
     return 0
 
 

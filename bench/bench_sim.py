@@ -14,6 +14,7 @@ Prints a markdown table row block for bench/RESULTS.md.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import select
@@ -152,14 +153,19 @@ def main() -> None:
     print(f"machine: {machine}")
     print("| rig | RTF mean (min) | overruns | physics step | render per frame | frames/s (configured) | sim CPU | CAN 0x62 reply p50 / p99 / max (lost) |")
     print("|---|---|---|---|---|---|---|---|")
+    result = {}
     for name in args.rig or ["powercube7", "vertical2"]:
         r = run(name, args.seconds, args.can_rate)
+        result.update({f"{name}_rtf_mean": r["rtf_mean"], f"{name}_rtf_min": r["rtf_min"],
+                       f"{name}_step_us": r["step_us"], f"{name}_can_p99_ms": r["can_ms"][1]})
+        result.update({f"{name}_fps_{k}": v for k, v in r["fps"].items()})
         render = ", ".join(f"{k} {v:.1f} ms" for k, v in r["render_ms"].items())
         fps = ", ".join(f"{k} {v:.1f} ({r['configured_fps'][k]:.0f})" for k, v in r["fps"].items())
         p50, p99, pmax = r["can_ms"]
         print(f"| {name} | {r['rtf_mean']:.4f} ({r['rtf_min']:.4f}) | {r['overruns']} | {r['step_us']:.0f} µs | "
               f"{render} | {fps} | {100 * r['cpu']:.0f} % | {p50:.2f} / {p99:.2f} / {pmax:.2f} ms "
               f"({r['can_lost']} of {r['can_polls']}) |", flush=True)
+    print("RESULT " + json.dumps(result))
 
 
 if __name__ == "__main__":

@@ -21,13 +21,28 @@ def interfaces(proc_net_dev: str = "/proc/self/net/dev") -> list[str]:
         return [line.split(":", 1)[0].strip() for line in f.readlines()[2:] if ":" in line]
 
 
+def has_default_route(proc_net_route: str = "/proc/self/net/route") -> bool:
+    with open(proc_net_route) as f:
+        return any(line.split()[1] == "00000000" for line in f.readlines()[1:] if line.strip())
+
+
 def isolation_problem() -> str | None:
-    """None when multicast cannot leave this machine, else why not."""
-    if os.environ.get("RIG_NETNS") == "host":
+    """None when multicast cannot leave this machine, else why not.
+
+    RIG_NETNS=distributed (set by `rig run-distributed` for its "hosts"):
+    interfaces named rig-* (veth ends on the rig's own bridge, inside a
+    loopback-only parent namespace) are allowed too, as long as there is no
+    default route."""
+    mode = os.environ.get("RIG_NETNS")
+    if mode == "host":
         return None
-    others = [name for name in interfaces() if name != "lo"]
+    allowed = (lambda name: name == "lo" or name.startswith("rig-")) if mode == "distributed" else (
+        lambda name: name == "lo")
+    others = [name for name in interfaces() if not allowed(name)]
     if others:
         return f"this network namespace has interfaces besides loopback: {', '.join(others)}"
+    if mode == "distributed" and has_default_route():
+        return "RIG_NETNS=distributed but this namespace has a default route"
     return None
 
 

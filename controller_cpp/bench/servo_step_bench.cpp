@@ -85,5 +85,9 @@ int main(int argc, char** argv) {
   std::printf("  ibvs-global (model LJ + COD pinv)       %8.1f ns\n", best[2]);
   std::printf("  ibvs-local  (fixed pinv)                %8.1f ns\n", best[3]);
   std::printf("  ratio ibvs-global / ksom: %.1f\n", best[2] / best[0]);
+  // One machine-readable line for bench/run_all.py.
+  std::printf("RESULT {\"ksom_ns\": %.2f, \"ksom_exhaustive_ns\": %.2f, \"ibvs_global_ns\": %.2f, "
+              "\"ibvs_local_ns\": %.2f, \"ratio_ibvs_global_over_ksom\": %.2f}\n",
+              best[0], best[1], best[2], best[3], best[2] / best[0]);
   return sink == 12345.678 ? 1 : 0;
 }

@@ -11,6 +11,7 @@ from rigcommon.config import ConfigError
 # name -> (module, one-line help)
 SUBCOMMANDS = {
     "run": ("rigtools.launcher", "start the whole rig, run the paper's tasks, print results, write a report"),
+    "run-distributed": ("rigtools.distributed", "rig run over three network-namespace hosts (robot, vision, control)"),
     "up": ("rigtools.launcher_up", "start the whole rig and keep it running until Ctrl-C"),
     "scenario": ("rigtools.scenario", "run the paper's tasks against a running rig"),
     "report": ("rigtools.report", "figures and report.md of a run folder or log"),
@@ -19,6 +20,7 @@ SUBCOMMANDS = {
     "log": ("rigtools.logger", "record LCM traffic to an event log, with metadata and sequence-gap counts"),
     "spy": ("rigtools.spy", "terminal monitor: rate, jitter, bandwidth, gaps and fields of every channel"),
     "replay": ("rigtools.replay", "publish a log (speed, channels, offsets, loop), or process-replay one process"),
+    "reproduce": ("rigtools.reproduce", "both papers' experiments from a clean state; writes reproduction/REPORT.md"),
 }
 
 

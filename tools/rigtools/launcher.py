@@ -5,6 +5,7 @@ rest (the bridge first, so the arm halts), say which one and show its last
 output lines, and exit non-zero."""
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import signal
@@ -33,6 +34,8 @@ READY_TIMEOUT_S = 60.0
 START_ORDER = ("logger", "sim_arm", "arm_bridge", "vision_proc", "controller")
 STOP_ORDER = ("controller", "vision_proc", "arm_bridge", "sim_arm", "logger")
 FAILURE_STOP_ORDER = ("arm_bridge", "controller", "vision_proc", "sim_arm", "logger")
+# rig run-distributed: the host each process runs on (the rest run on the launcher's, "control").
+HOST_OF = {"sim_arm": "robot", "arm_bridge": "robot", "vision_proc": "vision"}
 
 
 class StopRequested(Exception):
@@ -68,6 +71,8 @@ def add_arguments(parser, scenario: bool = True) -> None:
         parser.add_argument("--duration", type=float, help="scored duration of each task, s")
         parser.add_argument("--json", help="also write the results to this file")
         parser.add_argument("--no-report", action="store_true", help="skip the figures and report.md")
+    # Set by `rig run-distributed`: run processes inside other hosts' namespaces (HOST=PID of its holder).
+    parser.add_argument("--host", dest="hosts", action="append", default=[], help=argparse.SUPPRESS)
 
 
 def reexec_isolated() -> None:
@@ -105,7 +110,19 @@ def process_specs(args, run_dir: Path, model: Path | None) -> dict[str, ManagedP
         "vision_proc": [str(BUILD / "vision_proc" / "vision_proc"), "--rig", args.rig, *url],
         "controller": controller,
     }
-    return {name: ManagedProcess(name, argv[name], run_dir / f"{name}.log") for name in START_ORDER}
+    names = list(START_ORDER)
+    hosts = dict(h.split("=", 1) for h in getattr(args, "hosts", []))
+    if hosts:
+        for host, pid in hosts.items():
+            enter = ["nsenter", f"--net=/proc/{pid}/ns/net", "--"]
+            for name, on in HOST_OF.items():
+                if on == host:
+                    argv[name] = enter + argv[name]
+            # One more logger per remote host: what that host received, and when (per-link latency).
+            argv[f"logger-{host}"] = enter + [str(VENV_BIN / "rig"), "log", "--name", f"logger-{host}", "-o",
+                                              str(run_dir / f"rig-{host}.lcmlog"), *url]
+            names.insert(1, f"logger-{host}")
+    return {name: ManagedProcess(name, argv[name], run_dir / f"{name}.log") for name in names}
 
 
 class Rig:
@@ -114,7 +131,7 @@ class Rig:
     def __init__(self, procs: dict[str, ManagedProcess], url: str, start_guard_s: float):
         self.procs = procs
         self.lc = lcm.LCM(url)
-        self.running: dict[str, int] = {}
+        self.running: set[int] = set()     # pids that reported RUNNING
         self.first_arm_status: float | None = None
         self.start_guard_s = start_guard_s
         self.stop_signal: int | None = None
@@ -133,7 +150,7 @@ class Rig:
         except Exception:
             return
         if msg.state == rig.process_status_t.RUNNING:
-            self.running[msg.name] = msg.pid
+            self.running.add(msg.pid)
         if msg.name == "arm_bridge" and msg.message.startswith("FAULT") and msg.message != self._seen_fault:
             self.bridge_fault = self._seen_fault = msg.message
 
@@ -167,8 +184,7 @@ class Rig:
                 raise TimeoutError(f"{what} within {READY_TIMEOUT_S:.0f} s")
 
     def start(self, say) -> None:
-        for name in START_ORDER:
-            proc = self.procs[name]
+        for name, proc in self.procs.items():
             if name == "controller":
                 # The bridge rejects a controller whose first command follows its
                 # first ARM_STATUS within the start guard (Drake's guard against a
@@ -179,11 +195,11 @@ class Rig:
                 self.lc.unsubscribe(self._status_sub)
             say(f"starting {name}: {' '.join(proc.argv)}")
             proc.start()
-            self.wait(lambda: self.running.get(name) == proc.pid,
+            self.wait(lambda: proc.pid in self.running,
                       f"{name} did not report RUNNING on PROCESS_STATUS (see {proc.log_path})")
 
     def stop(self, order=STOP_ORDER) -> None:
-        for name in order:
+        for name in [*order, *(n for n in self.procs if n not in order)]:
             self.procs[name].stop()
 
 

@@ -29,6 +29,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("-c", "--channels", default=".*", help="channel regex (default: all)")
     parser.add_argument("--lcm-url", help="LCM URL (default: LCM_DEFAULT_URL or config/transport.yaml)")
     parser.add_argument("--duration", type=float, help="stop after this many seconds")
+    parser.add_argument("--name", default="logger", help="name on PROCESS_STATUS (several loggers on one bus)")
 
 
 def git_revision() -> str:
@@ -77,7 +78,7 @@ def run(args) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))
     lc = lcm.LCM(url)
-    beat = Heartbeat(lc, "logger")
+    beat = Heartbeat(lc, args.name)
     beat.state = rig.process_status_t.RUNNING
     started = time.monotonic()
     deadline = started + args.duration if args.duration else None

@@ -35,10 +35,15 @@ def model_key(rig_name: str, weighting: str = "min-norm") -> str:
     return f"{fnv1a64(data):016x}"
 
 
+def model_path(rig_name: str, weighting: str = "min-norm") -> Path:
+    """Where the model matching the current config is cached."""
+    return MODELS / f"ksom-{rig_name}-{weighting}-{model_key(rig_name, weighting)}.ksom"
+
+
 def ensure_model(rig_name: str, say=print, weighting: str = "min-norm") -> Path:
     """Path of a model matching the current config, training it if needed."""
     MODELS.mkdir(parents=True, exist_ok=True)
-    path = MODELS / f"ksom-{rig_name}-{weighting}-{model_key(rig_name, weighting)}.ksom"
+    path = model_path(rig_name, weighting)
     if path.exists():
         return path
     say(f"training a {weighting} KSOM for {rig_name} (cached as {path.name})")

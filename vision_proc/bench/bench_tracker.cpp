@@ -39,5 +39,7 @@ int main(int argc, char** argv) {
   std::printf("bench_tracker: 320x240 RGB8 stereo pair, 2 LED classes, %d repeats\n", repeats);
   std::printf("  min %.1f us  median %.1f us  p99 %.1f us  max %.1f us  (checksum %.3f)\n", us.front(),
               us[repeats / 2], us[static_cast<int>(repeats * 0.99)], us.back(), checksum / repeats);
+  std::printf("RESULT {\"pair_us_min\": %.2f, \"pair_us_median\": %.2f, \"pair_us_p99\": %.2f}\n", us.front(),
+              us[repeats / 2], us[static_cast<int>(repeats * 0.99)]);
   return out[0][0].valid && out[1][1].valid ? 0 : 1;
 }

@@ -1,0 +1,92 @@
+"""Highest message rate `rig log` records with zero loss.
+
+Run inside the private namespace: tools/isolate .venv/bin/python bench/bench_logger.py
+
+Two sweeps, each step a fresh logger and a paced publisher in this process:
+small messages (target_t, ~100 B) at rising rates, and 320x240 RGB camera
+frames (230 kB) at rising rates. A step is lossless when the log holds every
+message sent; the result is the highest lossless step of each sweep.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools" / "tests"))
+
+import rig  # noqa: E402
+from rigcommon.netns import require_isolated  # noqa: E402
+from rigtools.messages import log_stats  # noqa: E402
+from test_logger import start_logger, stop_logger, target  # noqa: E402
+
+SMALL_RATES = (5_000, 10_000, 20_000, 40_000, 80_000)
+FRAME_RATES = (60, 120, 240, 480, 960)
+
+
+def frame(seq: int) -> bytes:
+    m = rig.image_t()
+    m.utime, m.seq, m.width, m.height, m.row_stride, m.pixel_format = seq, seq, 320, 240, 960, rig.image_t.RGB8
+    m.data = bytes(range(256)) * 900
+    m.size = len(m.data)
+    return m.encode()
+
+
+def publish_paced(lc, channel: str, messages: list[bytes], rate: float) -> float:
+    """Publish at `rate` per second (busy-paced); returns the rate achieved."""
+    t0 = time.perf_counter()
+    for i, data in enumerate(messages):
+        due = t0 + i / rate
+        while time.perf_counter() < due:
+            pass
+        lc.publish(channel, data)
+    return len(messages) / (time.perf_counter() - t0)
+
+
+def step(tmp: Path, channel: str, make, rate: float, seconds: float) -> dict:
+    log = tmp / f"{channel}-{rate:g}.lcmlog"
+    proc, lc = start_logger(log)
+    n = max(1, int(rate * seconds))
+    messages = [make(i) for i in range(n)]
+    achieved = publish_paced(lc, channel, messages, rate)
+    time.sleep(0.5)
+    stop_logger(proc)
+    kept = log_stats(log).channels.get(channel)
+    kept_n = kept.count if kept else 0
+    size = len(messages[0])
+    return {"rate": rate, "achieved": achieved, "sent": n, "kept": kept_n, "mb_s": achieved * size / 1e6}
+
+
+def sweep(tmp: Path, channel: str, make, rates, seconds: float) -> dict:
+    best = None
+    for rate in rates:
+        r = step(tmp, channel, make, rate, seconds)
+        print(f"  {channel}: asked {rate:g}/s, achieved {r['achieved']:.0f}/s, kept {r['kept']} of {r['sent']} "
+              f"({r['mb_s']:.1f} MB/s)", flush=True)
+        if r["kept"] == r["sent"]:
+            best = r
+        if r["achieved"] < 0.9 * rate:      # the publisher, not the logger, is the limit from here on
+            break
+    return best or {"achieved": 0.0, "mb_s": 0.0}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=2.0, help="length of each step")
+    args = ap.parse_args()
+    require_isolated("bench_logger")
+    with tempfile.TemporaryDirectory() as d:
+        small = sweep(Path(d), "TARGET", target, SMALL_RATES, args.seconds)
+        frames = sweep(Path(d), "CAMERA", frame, FRAME_RATES, args.seconds)
+    print(f"highest lossless: {small['achieved']:.0f} small msg/s; {frames['achieved']:.0f} frames/s "
+          f"= {frames['mb_s']:.1f} MB/s")
+    print("RESULT " + json.dumps({"small_msgs_per_s": small["achieved"], "frames_per_s": frames["achieved"],
+                                  "frames_mb_s": frames["mb_s"]}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""Whole-rig figures from a real run: image-to-command latency across
+processes, the simulator's real-time factor and camera rates with every
+process running (powercube7), and the 2-DOF torque loop's period end to end
+through bridge, CAN and simulator (vertical2).
+
+Run inside the private namespace: tools/isolate .venv/bin/python bench/bench_rig.py
+
+Each rig runs one `rig run` task; the figures come from the logger's record:
+* latency: for each ARM_COMMAND, its `features_seq` names the VISION_FEATURES
+  it answers, whose `source_utime` names the camera images. capture → command
+  is the command's log time minus the image's `utime` (stamped when the
+  simulator renders the frame, so it includes rendering); publish → command
+  starts when the logger received the image, i.e. tracker + controller + two
+  LCM hops, the part a real camera's driver would not add to.
+* real-time factor and frames per second: sim_arm's PROCESS_STATUS metrics.
+* 2-DOF loop: ARM_STATUS `utime` steps (the bridge stamps each cycle).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import rig
+from rigcommon.config import REPO_ROOT, load_rig
+from rigcommon.netns import require_isolated
+from rigtools.messages import read_log
+
+RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
+
+
+def run_rig(runs: Path, *args: str) -> Path:
+    proc = subprocess.run([RIG, "run", "--runs-dir", str(runs), "--no-report", *args], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"rig run {' '.join(args)} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
+    return next((runs / "latest").glob("*.lcmlog"))
+
+
+def pct(values, q) -> float:
+    return float(np.percentile(values, q)) if len(values) else float("nan")
+
+
+def powercube7_figures(log: Path) -> dict:
+    cameras = {c.channel for c in load_rig("powercube7").cameras}
+    image_seen: dict[int, int] = {}          # image utime -> log time of the later camera's frame
+    features: dict[int, tuple[int, int]] = {}
+    capture, published, rtf, fps = [], [], [], {}
+    for e in read_log(log):
+        if e.channel in cameras:
+            m = rig.image_t.decode(e.data)
+            image_seen[m.utime] = max(image_seen.get(m.utime, 0), e.timestamp)
+        elif e.channel == "VISION_FEATURES":
+            m = rig.vision_features_t.decode(e.data)
+            features[m.seq] = (max(m.source_utime), e.timestamp)
+        elif e.channel == "ARM_COMMAND":
+            m = rig.joint_command_t.decode(e.data)
+            if m.features_seq in features:
+                source, _ = features[m.features_seq]
+                capture.append((e.timestamp - source) / 1e3)
+                if source in image_seen:
+                    published.append((e.timestamp - image_seen[source]) / 1e3)
+        elif e.channel == "PROCESS_STATUS":
+            m = rig.process_status_t.decode(e.data)
+            if m.name == "sim_arm" and m.state == rig.process_status_t.RUNNING:
+                metrics = dict(zip(m.metric_name, m.metric_value))
+                if metrics.get("real_time_factor", 0) > 0:
+                    rtf.append(metrics["real_time_factor"])
+                for k, v in metrics.items():
+                    if k.startswith("fps_"):
+                        fps.setdefault(k, []).append(v)
+    steady = rtf[2:] or rtf                  # the first heartbeats include start-up
+    out = {"latency_capture_ms_p50": pct(capture, 50), "latency_capture_ms_p99": pct(capture, 99),
+           "latency_publish_ms_p50": pct(published, 50), "latency_publish_ms_p99": pct(published, 99),
+           "commands": float(len(capture)), "sim_rtf_mean": float(np.mean(steady)), "sim_rtf_min": float(np.min(steady))}
+    out.update({k: float(np.median(v[2:] or v)) for k, v in fps.items()})
+    return out
+
+
+def vertical2_figures(log: Path) -> dict:
+    stamps = [rig.joint_status_t.decode(e.data).utime for e in read_log(log, "^ARM_STATUS$")]
+    steps = np.diff(np.array(stamps, dtype=float)) / 1e3            # ms
+    steps = steps[len(steps) // 10:]                               # past the start-up
+    err = np.abs(steps - 1.0)
+    return {"loop_hz": float(1e3 / np.mean(steps)), "loop_period_error_ms_p50": pct(err, 50),
+            "loop_period_error_ms_p99": pct(err, 99), "loop_cycles": float(len(steps))}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rig", action="append", choices=("powercube7", "vertical2"), help="default: both")
+    args = ap.parse_args()
+    require_isolated("bench_rig")
+    result = {}
+    with tempfile.TemporaryDirectory() as d:
+        for name in args.rig or ("powercube7", "vertical2"):
+            if name == "powercube7":
+                log = run_rig(Path(d) / name, "--rig", name, "--law", "ksom", "--task", "positioning")
+                figures = powercube7_figures(log)
+            else:
+                log = run_rig(Path(d) / name, "--rig", name, "--law", "pd-rbf", "--task", "square-y",
+                              "--duration", "8")
+                figures = vertical2_figures(log)
+            for k, v in figures.items():
+                print(f"  {name} {k}: {v:.3f}", flush=True)
+            result.update({f"{name}_{k}": v for k, v in figures.items()})
+    print("RESULT " + json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

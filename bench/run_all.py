@@ -1,0 +1,192 @@
+"""`make bench`: run every benchmark under bench/ (and the C++ ones it names)
+several times and rewrite bench/RESULTS.md with, for each figure, the command,
+the machine, the date and min / median / max over the repeats.
+
+Runs inside the private network namespace (the Makefile starts it through
+tools/isolate): the bridge, simulator, whole-rig and logger benchmarks open
+LCM and python-can buses. Each benchmark prints one `RESULT {json}` line; a
+benchmark that fails is recorded as failed, not skipped.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+from rigcommon.config import REPO_ROOT
+from rigcommon.netns import require_isolated
+from rigtools.models import ensure_model
+
+BUILD = REPO_ROOT / "build"
+PY = str(REPO_ROOT / ".venv" / "bin" / "python")
+
+
+@dataclass
+class Figure:
+    key: str
+    name: str
+    unit: str
+    goal: tuple[str, float] | None = None     # ("<=", 5.0): the median must satisfy it
+    limit: str = ""                           # what limits it, shown when the goal is missed
+
+    def met(self, value: float) -> bool | None:
+        if self.goal is None or value != value:
+            return None
+        op, bound = self.goal
+        return value <= bound if op == "<=" else value >= bound
+
+
+@dataclass
+class Bench:
+    name: str
+    argv: list[str]
+    figures: list[Figure]
+    timed: str | None = None                  # record the wall time of the command under this key
+    runs: list[dict] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)
+
+    def command(self) -> str:
+        return " ".join(a.replace(str(REPO_ROOT) + "/", "") for a in self.argv)
+
+    def run_once(self) -> None:
+        t0 = time.perf_counter()
+        proc = subprocess.run(self.argv, capture_output=True, text=True, cwd=REPO_ROOT)
+        wall = time.perf_counter() - t0
+        lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT ")]
+        if proc.returncode != 0 or (not lines and not self.timed):
+            self.failures.append(f"exit {proc.returncode}: {(proc.stderr or proc.stdout).strip()[-300:]}")
+            return
+        result = json.loads(lines[-1][7:]) if lines else {}
+        if self.timed:
+            result[self.timed] = wall
+        self.runs.append(result)
+
+
+def benches(model: Path, scratch: Path) -> list[Bench]:
+    ms, us, hz, x = "ms", "µs", "Hz", "×"
+    return [
+        Bench("KSOM servo step vs ibvs-global", [str(BUILD / "controller_cpp" / "controller_bench"), "--model", str(model)], [
+            Figure("ksom_ns", "ksom step (warm-started winner search)", "ns"),
+            Figure("ksom_exhaustive_ns", "ksom step (exhaustive winner search)", "ns"),
+            Figure("ibvs_global_ns", "ibvs-global step (model LJ, pseudo-inverse)", "ns"),
+            Figure("ibvs_local_ns", "ibvs-local step (fixed pseudo-inverse)", "ns"),
+            Figure("ratio_ibvs_global_over_ksom", "ibvs-global / ksom, same run", x, (">=", 10))]),
+        Bench("ksom_train, 500,000 patterns, 7×7×7, one core",
+              ["taskset", "-c", "0", str(BUILD / "controller_cpp" / "ksom_train"), "--out", str(scratch / "m.ksom"),
+               "--quiet"],
+              [Figure("train_s", "ksom_train wall time", "s", ("<=", 5.0), "one core's arithmetic: 500k × 343-node winner search + neighbourhood updates")],
+              timed="train_s"),
+        Bench("tracker per 320×240 stereo pair", [str(BUILD / "bench" / "bench_tracker"), "5000"], [
+            Figure("pair_us_median", "tracker, median of 5000 pairs", us, ("<=", 300)),
+            Figure("pair_us_p99", "tracker, p99 of 5000 pairs", us)]),
+        Bench("image → command across processes (powercube7) and the 2-DOF loop (vertical2)",
+              [PY, "bench/bench_rig.py"], [
+            Figure("powercube7_latency_publish_ms_p50", "camera frame published → ARM_COMMAND, median", ms, ("<=", 1.0),
+                   "two LCM hops of a 230 kB frame pair and a Python-free path; see the p99"),
+            Figure("powercube7_latency_publish_ms_p99", "camera frame published → ARM_COMMAND, p99", ms, ("<=", 3.0),
+                   "scheduling on 2 cores shared with the simulator's renderer and physics"),
+            Figure("powercube7_latency_capture_ms_p50", "frame rendered (image utime) → ARM_COMMAND, median", ms, None),
+            Figure("powercube7_latency_capture_ms_p99", "frame rendered (image utime) → ARM_COMMAND, p99", ms, None),
+            Figure("powercube7_sim_rtf_mean", "simulator real-time factor, full rig", x, (">=", 0.95),
+                   "pybullet rendering of two 320×240 cameras on the same 2 cores as every other process"),
+            Figure("powercube7_sim_rtf_min", "simulator real-time factor, worst heartbeat", x),
+            Figure("powercube7_fps_left", "left camera frames/s (30 configured)", hz, (">=", 29.0),
+                   "the render worker drops frames it cannot finish in time"),
+            Figure("powercube7_fps_right", "right camera frames/s (30 configured)", hz, (">=", 29.0),
+                   "the render worker drops frames it cannot finish in time"),
+            Figure("vertical2_loop_hz", "2-DOF torque loop through bridge, CAN, simulator", hz, (">=", 990),
+                   "a Python bridge and a Python module emulator share 2 cores with the renderer"),
+            Figure("vertical2_loop_period_error_ms_p50", "2-DOF loop period error, median", ms),
+            Figure("vertical2_loop_period_error_ms_p99", "2-DOF loop period error, p99", ms, ("<=", 0.5),
+                   "Python's scheduling jitter on a shared 2-core VM (no PREEMPT_RT, no core isolation)")]),
+        Bench("arm_bridge cycle against emulated modules (1 Mbit/s bus model)", [PY, "bench/bench_bridge.py", "--seconds", "5"], [
+            Figure("powercube7_100hz_achieved_hz", "7 modules, velocity mode, 100 Hz asked", hz, (">=", 99)),
+            Figure("powercube7_1000hz_achieved_hz", "7 modules, velocity mode, 1 kHz asked (bus ceiling ≈ 530–640 Hz)", hz),
+            Figure("vertical2_1000hz_achieved_hz", "2 modules, torque mode, 1 kHz asked", hz, (">=", 990),
+                   "Python bridge and emulator processes on 2 shared cores"),
+            Figure("vertical2_1000hz_p99_ms", "2 modules, 1 kHz, period error p99", ms, ("<=", 0.5),
+                   "Python scheduling jitter on a shared 2-core VM")]),
+        Bench("simulator alone, a client polling every module at 100 Hz", [PY, "bench/bench_sim.py", "--seconds", "10"], [
+            Figure("powercube7_rtf_mean", "powercube7 real-time factor", x, (">=", 0.95),
+                   "two cameras rendered by pybullet's TinyRenderer on CPU"),
+            Figure("powercube7_step_us", "powercube7 physics step", us),
+            Figure("vertical2_rtf_mean", "vertical2 real-time factor", x, (">=", 0.95)),
+            Figure("vertical2_step_us", "vertical2 physics step", us)]),
+        Bench("rig log: highest lossless rate", [PY, "bench/bench_logger.py"], [
+            Figure("small_msgs_per_s", "small messages (target_t) kept with zero loss", "msg/s"),
+            Figure("frames_per_s", "320×240 RGB frames kept with zero loss", "frames/s", (">=", 60),
+                   "the rig needs 60 frames/s (two cameras at 30 Hz)"),
+            Figure("frames_mb_s", "the same in MB/s", "MB/s")]),
+    ]
+
+
+def machine() -> str:
+    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("model name")), platform.machine())
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, Python {platform.python_version()}"
+
+
+def fmt(v: float) -> str:
+    return "—" if v != v else f"{v:.3g}" if abs(v) < 100 else f"{v:.0f}"
+
+
+def report(results: list[Bench], repeats: int, started: datetime, took: float, load: str) -> str:
+    out = ["# Benchmark results", "",
+           "Written by `make bench` (`bench/run_all.py`); do not edit by hand — rerun it.", "",
+           f"* date: {started:%Y-%m-%d %H:%M} UTC, {took / 60:.1f} min",
+           f"* machine: {machine()}",
+           f"* load average before the run: {load}",
+           f"* every figure: min / median / max over {repeats} runs of its command; a goal applies to the median", ""]
+    misses = []
+    for b in results:
+        out += [f"## {b.name}", "", f"`{b.command()}`", ""]
+        if b.failures:
+            out += [f"**{len(b.failures)} of {len(b.failures) + len(b.runs)} runs failed:** "
+                    + "; ".join(f"`{f}`" for f in b.failures[:2]), ""]
+        out += ["| figure | min | median | max | unit | goal | result |", "|---|---|---|---|---|---|---|"]
+        for f in b.figures:
+            values = [r[f.key] for r in b.runs if f.key in r and r[f.key] == r[f.key]]
+            lo, med, hi = (min(values), statistics.median(values), max(values)) if values else (float("nan"),) * 3
+            met = f.met(med)
+            goal = f"{f.goal[0]} {f.goal[1]:g}" if f.goal else ""
+            verdict = "" if met is None else "met" if met else "**missed**"
+            out.append(f"| {f.name} | {fmt(lo)} | {fmt(med)} | {fmt(hi)} | {f.unit} | {goal} | {verdict} |")
+            if met is False:
+                misses.append(f"* {f.name}: {fmt(med)} {f.unit} against {goal} — limited by {f.limit or 'see above'}.")
+        out.append("")
+    out += ["## Missed goals and what limits them", ""] + (misses or ["none"]) + [""]
+    return "\n".join(out)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--only", help="run only benchmarks whose name contains this")
+    ap.add_argument("--out", default=str(REPO_ROOT / "bench" / "RESULTS.md"))
+    args = ap.parse_args()
+    require_isolated("make bench")
+    started, t0, load = datetime.now(timezone.utc), time.monotonic(), " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    model = ensure_model("powercube7", lambda text: print(f"bench: {text}", flush=True))
+    with tempfile.TemporaryDirectory() as d:
+        selected = [b for b in benches(model, Path(d)) if not args.only or args.only in b.name]
+        for b in selected:
+            for i in range(args.repeats):
+                print(f"bench: {b.name} ({i + 1}/{args.repeats})", flush=True)
+                b.run_once()
+    text = report(selected, args.repeats, started, time.monotonic() - t0, load)
+    Path(args.out).write_text(text)
+    print(text)
+    return 1 if any(b.failures for b in selected) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

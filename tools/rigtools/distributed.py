@@ -1,0 +1,93 @@
+"""rig run-distributed: the rig over three "hosts" — network namespaces on one
+bridge (hosts.py): robot runs sim_arm and arm_bridge (the CAN bus stays on its
+loopback), vision runs vision_proc, control runs the controller, the logger
+and the scenario (the launcher itself). LCM crosses the bridge with ttl=1.
+Options are those of `rig run`. Afterwards the run folder gets `links.md`, the
+latency of every host-to-host link measured by one logger per host, and the
+same table is appended to report.md."""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import rig
+from rigcommon.config import lcm_url
+
+from . import launcher
+from .hosts import Hosts
+from .messages import read_log
+
+HOSTS = ("robot", "vision", "control")
+
+
+def add_arguments(parser) -> None:
+    launcher.add_arguments(parser)
+
+
+def host_of(process: str) -> str:
+    if process.startswith("logger-"):
+        return process.split("-", 1)[1]
+    return launcher.HOST_OF.get(process, "control")
+
+
+def link_latencies(run_dir: Path) -> dict[tuple[str, str, str], list[float]]:
+    """(from host, to host, channel) -> latencies in ms: the receiving host's
+    logger time minus the publisher's utime, for the messages stamped when
+    published (PROCESS_STATUS of every process, ARM_STATUS of the bridge)."""
+    out: dict[tuple[str, str, str], list[float]] = {}
+    logs = {"control": run_dir / "rig.lcmlog", **{h: run_dir / f"rig-{h}.lcmlog" for h in HOSTS if h != "control"}}
+    for to, log in logs.items():
+        if not log.exists():
+            continue
+        for e in read_log(log, "^(PROCESS_STATUS|ARM_STATUS)$"):
+            if e.channel == "PROCESS_STATUS":
+                msg = rig.process_status_t.decode(e.data)
+                source = host_of(msg.name)
+            else:
+                msg, source = rig.joint_status_t.decode(e.data), host_of("arm_bridge")
+            out.setdefault((source, to, e.channel), []).append((e.timestamp - msg.utime) / 1e3)
+    return out
+
+
+def links_table(latencies) -> str:
+    rows = ["| from | to | channel | messages | p50 ms | p99 ms | max ms |", "|---|---|---|---|---|---|---|"]
+    for (src, dst, ch), v in sorted(latencies.items()):
+        a = np.asarray(v)
+        rows.append(f"| {src} | {dst}{' (same host)' if src == dst else ''} | {ch} | {len(a)} | "
+                    f"{np.percentile(a, 50):.3f} | {np.percentile(a, 99):.3f} | {a.max():.3f} |")
+    return "\n".join(rows)
+
+
+def distributed_url(url: str) -> str:
+    return re.sub(r"ttl=\d+", "ttl=1", url) if "ttl=" in url else url + ("&" if "?" in url else "?") + "ttl=1"
+
+
+def run(args) -> int:
+    launcher.reexec_isolated()
+    url = distributed_url(lcm_url(args.lcm_url))
+    passthrough = [a for a in sys.argv[2:]]
+    with Hosts(HOSTS) as hosts:
+        for name in HOSTS:
+            launcher.say(f"host {name}: {hosts.address(name)} (namespace of pid {hosts.holders[name].pid})")
+        argv = hosts.enter("control", str(launcher.VENV_BIN / "rig"), "run", *passthrough, "--lcm-url", url,
+                           *(f"--host={h}={hosts.holders[h].pid}" for h in HOSTS if h != "control"))
+        inner = subprocess.Popen(argv, env=dict(os.environ, RIG_NETNS="distributed"))
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda s, _f: inner.send_signal(s))
+        code = inner.wait()
+    run_dir = (Path(args.runs_dir) / "latest").resolve()
+    latencies = link_latencies(run_dir)
+    if latencies:
+        table = links_table(latencies)
+        (run_dir / "links.md").write_text("# Per-link latency\n\n" + table + "\n")
+        report = run_dir / "report.md"
+        if report.exists():
+            report.write_text(report.read_text() + "\n## Per-link latency (run-distributed)\n\n" + table + "\n")
+        print("\nper-link latency (receiving host's logger − publisher's utime):\n" + table)
+    return code

@@ -1,0 +1,117 @@
+"""rig reproduce: both papers' experiments from a clean state, one command.
+
+Trains the minimum-norm and the weighted KSOM, runs seed 1's three tasks with
+ksom (both weightings, with and without feed-forward), ibvs-global and
+ibvs-local, seed 2's two square waves with pd-rbf and pd, runs ksom_analyze,
+and writes reproduction/REPORT.md: every figure regenerated, and the
+paper-vs-rig table with each goal shown as met or missed."""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from rigcommon.config import REPO_ROOT, load_rig
+
+from . import models
+from .reproduce_report import write_report
+
+RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
+
+
+@dataclass
+class Experiment:
+    label: str          # folder name under reproduction/
+    rig: str
+    law: str
+    weighting: str | None = None
+    feed_forward: bool = False
+
+    def argv(self, model: Path | None, runs: Path) -> list[str]:
+        a = [RIG, "run", "--rig", self.rig, "--law", self.law, "--task", "all", "--runs-dir", str(runs)]
+        if model is not None:
+            a += ["--model", str(model)]
+        return a + (["--feed-forward"] if self.feed_forward else [])
+
+
+EXPERIMENTS = [
+    Experiment("ksom-min-norm", "powercube7", "ksom", "min-norm"),
+    Experiment("ksom-weighted", "powercube7", "ksom", "weighted"),
+    Experiment("ksom-min-norm-ff", "powercube7", "ksom", "min-norm", feed_forward=True),
+    Experiment("ksom-weighted-ff", "powercube7", "ksom", "weighted", feed_forward=True),
+    Experiment("ibvs-global", "powercube7", "ibvs-global"),
+    Experiment("ibvs-global-ff", "powercube7", "ibvs-global", feed_forward=True),
+    Experiment("ibvs-local", "powercube7", "ibvs-local"),
+    Experiment("vertical2-pd-rbf", "vertical2", "pd-rbf"),
+    Experiment("vertical2-pd", "vertical2", "pd"),
+]
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--out", default=str(REPO_ROOT / "reproduction"), help="report folder")
+    parser.add_argument("--only", action="append", metavar="LABEL",
+                        help="run only these experiments (" + ", ".join(e.label for e in EXPERIMENTS) + ")")
+    parser.add_argument("--reuse-models", action="store_true", help="use cached KSOM models instead of retraining")
+
+
+def say(text: str) -> None:
+    print(f"reproduce: {text}", flush=True)
+
+
+def train(weighting: str, reuse: bool) -> tuple[Path, float]:
+    path = models.model_path("powercube7", weighting)
+    if not reuse:
+        path.unlink(missing_ok=True)
+    t0 = time.monotonic()
+    path = models.ensure_model("powercube7", say, weighting)
+    return path, time.monotonic() - t0
+
+
+def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path) -> dict:
+    argv = e.argv(model, runs / e.label)
+    say(f"{e.label}: {' '.join(a.replace(str(REPO_ROOT) + '/', '') for a in argv)}")
+    t0 = time.monotonic()
+    proc = subprocess.run(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    took = time.monotonic() - t0
+    folder = out / e.label
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    (folder / "output.txt").write_text(proc.stdout)
+    run_dir = (runs / e.label / "latest").resolve()
+    entry = {"label": e.label, "rig": e.rig, "law": e.law, "weighting": e.weighting, "feed_forward": e.feed_forward,
+             "command": " ".join(argv[1:]), "seconds": took, "exit": proc.returncode, "results": [],
+             "log": str(run_dir / "rig.lcmlog")}
+    if (run_dir / "results.json").exists():
+        entry["results"] = json.loads((run_dir / "results.json").read_text())
+        for png in run_dir.glob("*.png"):
+            shutil.copy(png, folder / png.name)
+    if proc.returncode != 0:
+        say(f"{e.label} FAILED (exit {proc.returncode}); see {folder / 'output.txt'}")
+    return entry
+
+
+def run(args) -> int:
+    out = Path(args.out)
+    runs = REPO_ROOT / "build" / "reproduction-runs"
+    started, t0 = datetime.now(timezone.utc), time.monotonic()
+    out.mkdir(parents=True, exist_ok=True)
+    selected = [e for e in EXPERIMENTS if not args.only or e.label in args.only]
+    trained = {}
+    for weighting in sorted({e.weighting for e in selected if e.weighting}):
+        path, seconds = train(weighting, args.reuse_models)
+        trained[weighting] = {"model": path, "seconds": seconds}
+        folder = out / f"ksom-analysis-{weighting}"
+        folder.mkdir(exist_ok=True)
+        models.analyze(path, "powercube7", folder)
+        say(f"{weighting} KSOM: {path.name} ({seconds:.1f} s), ksom_analyze → {folder}")
+    entries = [run_experiment(e, trained[e.weighting]["model"] if e.weighting else None, out, runs)
+               for e in selected]
+    report = write_report(out, entries, trained, load_rig("powercube7"), load_rig("vertical2"),
+                          started, time.monotonic() - t0)
+    say(f"wrote {report} in {(time.monotonic() - t0) / 60:.1f} min")
+    return 0 if all(e["exit"] == 0 for e in entries) else 1
+

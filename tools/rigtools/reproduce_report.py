@@ -1,0 +1,217 @@
+"""reproduction/REPORT.md: the paper-vs-rig tables and every figure, from the
+runs `rig reproduce` just made (nothing is carried over from earlier runs)."""
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+from datetime import datetime
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rigcommon.config import REPO_ROOT  # noqa: E402
+
+from .report import ksom_figures, save  # noqa: E402
+from .run_log import load_run  # noqa: E402
+
+POWERCUBE7_COLUMNS = ["ksom-min-norm", "ksom-weighted", "ksom-min-norm-ff", "ksom-weighted-ff",
+                      "ibvs-global", "ibvs-global-ff", "ibvs-local"]
+
+# Why a goal is missed, by figure: stated once here, shown only beside a miss,
+# and backed by the side-by-side columns of the same table.
+LIMITS = {
+    "positioning": "the tracker's noise (≈0.03 px per coordinate) and the KSOM's local ΣhA at the goal set the floor "
+                   "the proportional loop settles to",
+    "tracking": "without feed-forward the proportional loop lags by v/Kp (2 cm/s at Kp = 1 s⁻¹ ≈ 20 mm); with "
+                "feed-forward the residual is the error of the learnt ΣhA (compare the ibvs-global-ff column, "
+                "which uses the exact model Jacobian) and the 30 Hz, ≈40 ms-delayed feature loop",
+}
+
+
+def by_task(entry: dict) -> dict[str, dict]:
+    return {r["task"]: r for r in entry["results"]}
+
+
+def cell(entry: dict | None, task: str, key: str, spec: str = "{:.3f}") -> str:
+    r = by_task(entry).get(task) if entry else None
+    value = r.get(key) if r else None
+    return "—" if value is None else spec.format(value)
+
+
+def joint3_travel(entry: dict) -> dict[str, float]:
+    """Total |Δθ3| per task (rad), from SIM_TRUTH in the run's log."""
+    out = {}
+    if not Path(entry["log"]).exists():
+        return out
+    for task, s in load_run(entry["log"]).items():
+        _, q = s.array("q")
+        if q.ndim == 2 and q.shape[0] > 1:
+            out[task] = float(np.abs(np.diff(q[:, 2])).sum())
+    return out
+
+
+def verdict(ok: bool | None) -> str:
+    return "—" if ok is None else "met" if ok else "**missed**"
+
+
+def best(entries: dict, labels, task: str, key: str):
+    """Smallest value of `key` for `task` over the labelled runs, with its label."""
+    values = [(by_task(entries[lb]).get(task, {}).get(key), lb) for lb in labels if lb in entries]
+    values = [(v, lb) for v, lb in values if v is not None]
+    return min(values) if values else (None, None)
+
+
+def goals_table(entries: dict, travel: dict) -> list[str]:
+    rows = ["| goal | measured | result | what limits it |", "|---|---|---|---|"]
+
+    def row(text, value, label, bound, limit):
+        ok = None if value is None else value <= bound
+        shown = "—" if value is None else f"{value:.3f} ({label})"
+        rows.append(f"| {text} | {shown} | {verdict(ok)} | {limit if ok is False else ''} |")
+
+    for w, line_goal in (("min-norm", 0.35), ("weighted", 0.6)):
+        labels = [f"ksom-{w}", f"ksom-{w}-ff"]
+        row(f"positioning final error ≤ 0.05 px, ksom {w}", *best(entries, labels, "positioning", "final_error_px"),
+            0.05, LIMITS["positioning"])
+        row(f"line r.m.s. ≤ {line_goal} mm, ksom {w}", *best(entries, labels, "line", "rms_error_mm"), line_goal,
+            LIMITS["tracking"])
+        row(f"ellipse r.m.s. ≤ 0.3 mm, ksom {w}", *best(entries, labels, "ellipse", "rms_error_mm"), 0.3,
+            LIMITS["tracking"])
+    for task in ("line", "ellipse"):
+        a, b = travel.get("ksom-min-norm", {}).get(task), travel.get("ksom-weighted", {}).get(task)
+        ok = None if a is None or b is None else b < a
+        shown = "—" if ok is None else f"{a:.3f} → {b:.3f} rad"
+        rows.append(f"| joint-3 travel reduced by the weighted map, {task} | {shown} | {verdict(ok)} | |")
+    crossed = [f"{e['label']}/{r['task']}" for e in entries.values() for r in e["results"]
+               if (r.get("min_joint_limit_margin_rad") or 0) <= 0 or (r.get("max_joint_speed_ratio") or 0) > 1]
+    runs = sum(len(e["results"]) for e in entries.values())
+    rows.append(f"| no joint or velocity limit crossed in any run | {runs} task runs, crossed: "
+                f"{', '.join(crossed) or 'none'} | {verdict(not crossed if runs else None)} | |")
+    return rows
+
+
+def seed1_table(entries: dict, cfg, travel: dict) -> list[str]:
+    cols = [c for c in POWERCUBE7_COLUMNS if c in entries]
+    paper = {t: cfg.tasks[t].get("paper", {}) for t in ("positioning", "line", "ellipse")}
+    head = ["| task | figure | paper (min-norm / weighted) | " + " | ".join(cols) + " |",
+            "|---|---|---|" + "---|" * len(cols)]
+    rows = []
+
+    def add(task, name, key, paper_text, spec="{:.3f}"):
+        rows.append(f"| {task} | {name} | {paper_text} | " + " | ".join(cell(entries[c], task, key, spec) for c in cols)
+                    + " |")
+
+    add("positioning", "final error (px)", "final_error_px", f"{paper['positioning'].get('final_error_px', '—')}")
+    add("positioning", "settle time (s)", "settle_time_s", "—", "{:.1f}")
+    for t in ("line", "ellipse"):
+        p = paper[t]
+        add(t, "r.m.s. error (mm)", "rms_error_mm", f"{p.get('rms_mm_min_norm')} / {p.get('rms_mm_weighted')}")
+        add(t, "r.m.s. error (px)", "rms_error_px", f"{p.get('rms_px_min_norm')} / {p.get('rms_px_weighted')}")
+        add(t, "max error (px)", "max_error_px", "±3 px (line), ±1 px (ellipse), Figs 13, 19")
+        rows.append(f"| {t} | joint-3 travel (rad) | smaller with weighted (Figs 15, 21) | "
+                    + " | ".join("—" if t not in travel.get(c, {}) else f"{travel[c][t]:.3f}" for c in cols) + " |")
+    for t in ("positioning", "line", "ellipse"):
+        add(t, "min joint-limit margin (rad)", "min_joint_limit_margin_rad", "within limits")
+        add(t, "max joint speed / limit", "max_joint_speed_ratio", "within limits", "{:.2f}")
+    return head + rows
+
+
+def seed2_table(entries: dict) -> list[str]:
+    rbf, pd = entries.get("vertical2-pd-rbf"), entries.get("vertical2-pd")
+    rows = ["| square wave | figure | pd-rbf | pd | paper (Figs 2, 3) |", "|---|---|---|---|---|"]
+    for task in ("square-x", "square-y"):
+        for name, key, spec in (("steady-state error (px)", "steady_state_error_px", "{:.2f}"),
+                                ("rise time (s)", "rise_time_s", "{:.2f}"),
+                                ("overshoot (px)", "overshoot_px", "{:.2f}"),
+                                ("r.m.s. error (px)", "rms_error_px", "{:.2f}"),
+                                ("max joint speed / limit", "max_joint_speed_ratio", "{:.2f}")):
+            paper = "PD leaves an offset that the RBF term removes" if key == "steady_state_error_px" else "—"
+            rows.append(f"| {task} | {name} | {cell(rbf, task, key, spec)} | {cell(pd, task, key, spec)} | {paper} |")
+        a = by_task(rbf).get(task, {}).get("steady_state_error_px") if rbf else None
+        b = by_task(pd).get(task, {}).get("steady_state_error_px") if pd else None
+        ok = None if a is None or b is None else a < b
+        rows.append(f"| {task} | RBF compensation lowers the steady-state error | {verdict(ok)} | | |")
+    return rows
+
+
+def joint3_figure(entries: dict, out: Path) -> list[tuple[str, Path]]:
+    """Seed 1 Figs 15 and 21: θ3 with the minimum-norm and the weighted map."""
+    figs = []
+    runs = {w: load_run(entries[f"ksom-{w}"]["log"]) for w in ("min-norm", "weighted")
+            if f"ksom-{w}" in entries and Path(entries[f"ksom-{w}"]["log"]).exists()}
+    for task, fig_no in (("line", 15), ("ellipse", 21)):
+        fig, ax = plt.subplots(figsize=(7, 3))
+        for w, series in runs.items():
+            if task in series:
+                t, q = series[task].array("q")
+                if q.ndim == 2:
+                    ax.plot(t, q[:, 2], label=w)
+        ax.set(xlabel="t (s)", ylabel="θ3 (rad)", title=f"Fig. {fig_no}: joint 3 while tracking the {task}")
+        ax.legend()
+        figs.append((f"Fig. {fig_no}: joint 3, minimum norm vs weighted ({task})", save(fig, out, f"fig{fig_no}-joint3.png")))
+    return figs
+
+
+def configuration_figure(entries: dict, cfg, out: Path) -> list[tuple[str, Path]]:
+    """Seed 1 Figs 16 and 22: the arm's configuration along the path (stick figures)."""
+    figs = []
+    for task, fig_no in (("line", 16), ("ellipse", 22)):
+        fig = plt.figure(figsize=(10, 4.5))
+        for k, w in enumerate(("min-norm", "weighted")):
+            e = entries.get(f"ksom-{w}")
+            ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+            if e and Path(e["log"]).exists():
+                series = load_run(e["log"]).get(task)
+                if series is not None:
+                    _, q = series.array("q")
+                    for qi in q[:: max(1, len(q) // 8)] if q.ndim == 2 else []:
+                        p = np.array([f[:3, 3] for f in cfg.robot.frames(qi)])
+                        ax.plot(p[:, 0], p[:, 1], p[:, 2], "-o", markersize=2, linewidth=1)
+            ax.set(title=f"{w}", xlabel="x", ylabel="y", zlabel="z")
+        fig.suptitle(f"Fig. {fig_no}: robot configuration while tracking the {task}")
+        figs.append((f"Fig. {fig_no}: configurations along the {task}", save(fig, out, f"fig{fig_no}-configurations.png")))
+    return figs
+
+
+def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, cfg2, started: datetime,
+                 seconds: float) -> Path:
+    entries = {e["label"]: e for e in entry_list}
+    travel = {e["label"]: joint3_travel(e) for e in entry_list if e["rig"] == "powercube7"}
+    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("model name")), platform.machine())
+    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                         cwd=REPO_ROOT).stdout.strip()
+    md = ["# Reproduction of both papers", "",
+          "Written by `make reproduce` (`rig reproduce`); every number and figure below comes from the runs it "
+          "just made. Do not edit by hand — rerun it.", "",
+          f"* date: {started:%Y-%m-%d %H:%M} UTC; took {seconds / 60:.1f} min",
+          f"* machine: {cpu}, {os.cpu_count()} cores; git {rev}",
+          f"* line at {cfg7.tasks['line']['speed_m_s'] * 100:g} cm/s, ellipse period {cfg7.tasks['ellipse']['period_s']:g} s "
+          "(the paper gives no speed); Kp = 1 s⁻¹ (the paper's 0.05 read literally is a 20 s time constant)", ""]
+    md += ["## Training", ""] + [f"* {w}: `{Path(t['model']).name}`, {t['seconds']:.1f} s (training and caching)"
+                                 for w, t in trained.items()] + [""]
+    md += ["## Goals", ""] + goals_table(entries, travel) + [""]
+    md += ["## Seed 1 (KSOM, PowerCube 7-DOF): paper vs rig", "",
+           "Columns: the law, the map's weighting, `-ff` = with the target's image velocity fed forward.", ""]
+    md += seed1_table(entries, cfg7, travel) + [""]
+    md += ["## Seed 2 (PD + RBF gravity compensation, 2-DOF vertical arm)", ""] + seed2_table(entries) + [""]
+    md += ["## Runs", "", "| experiment | command | exit | time (s) |", "|---|---|---|---|"]
+    md += [f"| {e['label']} | `rig {e['command'].replace(str(REPO_ROOT) + '/', '')}` | {e['exit']} | {e['seconds']:.0f} |"
+           for e in entry_list] + [""]
+    figures = []
+    for w in trained:
+        figures += ksom_figures(out / f"ksom-analysis-{w}")
+    figures += joint3_figure(entries, out) + configuration_figure(entries, cfg7, out)
+    md += ["## Figures", ""] + [f"### {title}\n\n![{title}]({path.relative_to(out)})\n" for title, path in figures]
+    for e in entry_list:
+        pngs = sorted((out / e["label"]).glob("*.png"))
+        if pngs:
+            md += [f"### {e['label']}", ""] + [f"![{p.stem}]({p.relative_to(out)})" for p in pngs] + [""]
+    path = out / "REPORT.md"
+    path.write_text("\n".join(md))
+    return path
