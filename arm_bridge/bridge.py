@@ -139,6 +139,7 @@ class Bridge:
     def stop(self) -> None:
         """Halt every module (each acknowledged if it can), then flush the mirror."""
         self.driver.exchange([c.halt(mid) for mid in self.ids], self.s.startup_timeout_s)
+        log.info("stopped: HALT sent to every module")
         self.hb.state = rig.process_status_t.STOPPING
         self.hb.message = "stopped: modules halted"
         self._publish_traffic()

@@ -11,7 +11,7 @@ powercube7:
   gravity: false
   velocity_motor_torque: 300.0  # N·m per joint (null: k_t * max_current)
   hold_torque: 300.0          # brake torque of a halted/idle module, N·m
-  watchdog_timeout: 0.1       # module watchdog (the rig's choice), s
+  watchdog_timeout: 0.06      # module watchdog (the rig's choice): a dead bridge stops the arm within 100 ms, s
   homing_time: 0.05           # homing takes this long (absolute encoders: no motion), s
   start_homed: false          # real modules power up without HOME_OK: the bridge homes them
   bus_bandwidth_model: true   # model the CAN bitrate (config/transport.yaml can.bitrate)
@@ -30,7 +30,7 @@ vertical2:
   gravity: true               # torque-driven: gravity and viscous friction act
   velocity_motor_torque: null # k_t * max_current (5 N·m)
   hold_torque: 20.0
-  watchdog_timeout: 0.1
+  watchdog_timeout: 0.06
   homing_time: 0.05
   start_homed: false
   bus_bandwidth_model: true

@@ -35,10 +35,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--can-bitrate", type=int, help="bitrate for real adapters and the bus-bandwidth model")
     p.add_argument("--lcm-url", help="LCM URL (default: LCM_DEFAULT_URL, else config/transport.yaml)")
     p.add_argument("--gui", action="store_true", help="open pybullet's window (needs a display)")
+    p.add_argument("--can-loss", type=float, default=0.0, metavar="FRACTION",
+                   help="fault injection: the emulated modules never receive this fraction of the host's frames")
     p.add_argument("--duration", type=float, help="stop after this many wall-clock seconds")
     p.add_argument("--hide-led", action="append", default=[], metavar="START:END",
                    help="fault injection: the end-effector LED is dark in this simulation-time "
-                        "window (s; END may be empty for 'until the end'); repeatable")
+                        "window (s; END may be empty for 'until the end'); repeatable. "
+                        "At run time SIGUSR1 toggles the LED dark/lit")
     return p.parse_args(argv)
 
 
@@ -103,8 +106,10 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, stop)
 
     sim = Simulator(rig, settings, gui=args.gui, hide_led_windows=hide)
+    # Fault injection at run time: `kill -USR1 <pid>` darkens / relights the end-effector LED.
+    signal.signal(signal.SIGUSR1, lambda *_: setattr(sim, "led_dark", not sim.led_dark))
     bitrate = can_cfg.get("bitrate") if settings.bus_bandwidth_model else None
-    mbus = ModuleBus(bus, sim.modules, bitrate=bitrate)
+    mbus = ModuleBus(bus, sim.modules, bitrate=bitrate, frame_loss=args.can_loss, seed=settings.seed)
     sim.lock = mbus.lock
     hb = Heartbeat(lc, PROGRAM)
     truth_channel = config.channel("truth")

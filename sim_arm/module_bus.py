@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import random
 import threading
 import time
 from collections import Counter
@@ -42,7 +43,7 @@ def is_host_frame(arbitration_id: int) -> bool:
 
 class ModuleBus:
     def __init__(self, bus: can.BusABC, modules: list, bitrate: int | None = None,
-                 clock=time.monotonic):
+                 clock=time.monotonic, frame_loss: float = 0.0, seed: int = 0):
         ids = [m.module_id for m in modules]
         if len(set(ids)) != len(ids):
             raise ValueError(f"duplicate module ids {ids}")
@@ -57,6 +58,10 @@ class ModuleBus:
         self.malformed: Counter[str] = Counter()   # by DecodeError class name
         self.send_errors = 0
         self.last_error = ""
+        # Fault injection: this fraction of the host's frames never reaches the modules.
+        self.frame_loss = frame_loss
+        self.lost = 0
+        self._loss_rng = random.Random(seed)
         self.bus_busy_until = 0.0    # bandwidth model
         self.bus_time = 0.0          # seconds of modelled bus occupancy
         self._due: list = []         # heap of (send time, n, can.Message)
@@ -76,12 +81,16 @@ class ModuleBus:
             if self._due:
                 wait = min(wait, self._due[0][0] - now)
             msg = self.bus.recv(timeout=max(0.0, wait))
+            if msg is not None and self.frame_loss and self._loss_rng.random() < self.frame_loss:
+                self.lost += 1
+                continue
             if msg is not None:
                 handled += self.dispatch(msg)
                 continue
-            with self.lock:                  # the socket was empty: every frame sent before `now` is handled
+            empty_at = self.clock()          # the socket was empty until now: every frame sent before is handled
+            with self.lock:
                 for module in self.modules.values():
-                    module.heard_until = now
+                    module.heard_until = empty_at
             if self.clock() >= end:
                 self._send_due()
                 return handled
@@ -159,7 +168,7 @@ class ModuleBus:
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                self.poll(0.02)
+                self.poll(0.005)             # the modules' watchdogs judge silence at this resolution
             except can.CanError as exc:  # one bad datagram must not kill the modules
                 self.malformed["CanError"] += 1
                 self.last_error = str(exc)
@@ -173,6 +182,6 @@ class ModuleBus:
     def counters(self) -> dict[str, int]:
         """For PROCESS_STATUS."""
         out = {"can_rx": self.rx, "can_tx": self.tx, "can_ignored": self.ignored,
-               "can_send_errors": self.send_errors}
+               "can_send_errors": self.send_errors, "can_lost_injected": self.lost}
         out.update({f"can_malformed_{k}": v for k, v in self.malformed.items()})
         return out

@@ -126,6 +126,7 @@ class Simulator:
         self.next_render = [0.0] * len(rig.cameras)
         self.truth_seq = 0
         self.hide_led_windows = list(hide_led_windows)
+        self.led_dark = False            # toggled at run time by SIGUSR1 (fault injection)
         self.target_image: np.ndarray | None = None     # vertical2: raw pixel set point
         self.target_world = np.full(3, np.nan)
         self.targets_accepted = self.targets_rejected = 0
@@ -178,7 +179,7 @@ class Simulator:
     # --- cameras -------------------------------------------------------------
     def led_visible(self, sim_time: float | None = None) -> bool:
         t = self.sim_time if sim_time is None else sim_time
-        return not any(a <= t < b for a, b in self.hide_led_windows)
+        return not self.led_dark and not any(a <= t < b for a, b in self.hide_led_windows)
 
     def tip(self) -> np.ndarray:
         return self.rig.robot.tip(self.q)

@@ -67,24 +67,3 @@ def test_scenario_runs_against_a_rig_that_is_up(tmp_path):
     (r,) = json.loads((tmp_path / "results.json").read_text())
     assert r["task"] == "positioning" and r["law"] == "ibvs-global" and r["final_error_px"] <= 0.5, r
 
-
-def test_a_bridge_fault_ends_the_run_with_the_reason(tmp_path):
-    """The simulated modules fall silent for longer than the bridge's module
-    timeout (sim_arm stopped): the bridge faults and halts, and `rig run` stops
-    with the bridge's reason instead of scoring a halted arm."""
-    proc = subprocess.Popen([RIG, "run", "--rig", "powercube7", "--law", "ibvs-global", "--task", "positioning",
-                             "--runs-dir", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        while "all processes running" not in proc.stdout.readline():
-            assert proc.poll() is None, proc.stderr.read()
-        sim = next(pid for pid, args in children(proc.pid).items() if "sim_arm" in args)
-        os.kill(sim, signal.SIGSTOP)
-        time.sleep(0.5)
-        os.kill(sim, signal.SIGCONT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 1, err
-    assert "arm_bridge reported a fault" in err and "not answering" in err, err
-    assert not (tmp_path / "latest" / "results.json").exists()

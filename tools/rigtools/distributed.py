@@ -28,6 +28,8 @@ HOSTS = ("robot", "vision", "control")
 
 def add_arguments(parser) -> None:
     launcher.add_arguments(parser)
+    parser.add_argument("--link-loss", type=float, default=0.0, metavar="FRACTION",
+                        help="each host drops this fraction of the packets it receives from the bridge")
 
 
 def host_of(process: str) -> str:
@@ -64,6 +66,19 @@ def links_table(latencies) -> str:
     return "\n".join(rows)
 
 
+def strip_option(argv: list[str], option: str) -> list[str]:
+    """argv without `option VALUE` / `option=VALUE` (an option of this command only)."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == option:
+            skip = True
+        elif not a.startswith(option + "="):
+            out.append(a)
+    return out
+
+
 def distributed_url(url: str) -> str:
     return re.sub(r"ttl=\d+", "ttl=1", url) if "ttl=" in url else url + ("&" if "?" in url else "?") + "ttl=1"
 
@@ -71,8 +86,11 @@ def distributed_url(url: str) -> str:
 def run(args) -> int:
     launcher.reexec_isolated()
     url = distributed_url(lcm_url(args.lcm_url))
-    passthrough = [a for a in sys.argv[2:]]
+    passthrough = strip_option(sys.argv[2:], "--link-loss")
     with Hosts(HOSTS) as hosts:
+        if args.link_loss > 0:
+            hosts.drop_incoming(args.link_loss)
+            launcher.say(f"every host drops {100 * args.link_loss:g} % of the packets it receives from the bridge")
         for name in HOSTS:
             launcher.say(f"host {name}: {hosts.address(name)} (namespace of pid {hosts.holders[name].pid})")
         argv = hosts.enter("control", str(launcher.VENV_BIN / "rig"), "run", *passthrough, "--lcm-url", url,

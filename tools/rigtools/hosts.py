@@ -79,6 +79,19 @@ class Hosts:
             subprocess.run(["sleep", "0.01"])
         raise RuntimeError(f"namespace holder {pid} did not start")
 
+    def drop_incoming(self, fraction: float) -> None:
+        """Every host drops this fraction of the packets it receives from the
+        bridge (nftables `numgen random`): loss on each link, as netem would
+        inject it (this kernel has no sch_netem, so no delay)."""
+        per_mille = round(1000 * fraction)
+        for name in self.holders:
+            for rule in ("add table inet rig_link",
+                         "add chain inet rig_link incoming { type filter hook input priority 0 ; }",
+                         # a host's own multicast comes back on rig-eth0 too: only other hosts' packets are lost
+                         f"add rule inet rig_link incoming iifname {INSIDE} ip saddr != {self.address(name)} "
+                         f"numgen random mod 1000 lt {per_mille} drop"):
+                sh(*self.enter(name, "nft", *rule.split()))
+
     def address(self, name: str) -> str:
         return f"{SUBNET}.{self.names.index(name) + 1}"
 

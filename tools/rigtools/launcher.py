@@ -34,6 +34,7 @@ READY_TIMEOUT_S = 60.0
 START_ORDER = ("logger", "sim_arm", "arm_bridge", "vision_proc", "controller")
 STOP_ORDER = ("controller", "vision_proc", "arm_bridge", "sim_arm", "logger")
 FAILURE_STOP_ORDER = ("arm_bridge", "controller", "vision_proc", "sim_arm", "logger")
+SIM_RUNS_ON_AFTER_FAILURE_S = 0.5
 # rig run-distributed: the host each process runs on (the rest run on the launcher's, "control").
 HOST_OF = {"sim_arm": "robot", "arm_bridge": "robot", "vision_proc": "vision"}
 
@@ -60,6 +61,8 @@ def add_arguments(parser, scenario: bool = True) -> None:
                         help="7-DOF: feed the target's image velocity forward (θ̇ = ΣhA(u̇_t + Kp e))")
     parser.add_argument("--runs-dir", default=str(REPO_ROOT / "runs"), help="where run folders go")
     parser.add_argument("--lcm-url", help="LCM URL for every process")
+    parser.add_argument("--sim-can-loss", type=float, default=0.0, metavar="FRACTION",
+                        help="fault injection: the simulated modules lose this fraction of the bridge's CAN frames")
     if scenario:
         parser.add_argument("--task", default="all",
                             help="positioning|line|ellipse (powercube7), square-x|square-y (vertical2), or all")
@@ -105,7 +108,8 @@ def process_specs(args, run_dir: Path, model: Path | None) -> dict[str, ManagedP
         controller.append("--feed-forward")
     argv = {
         "logger": [str(VENV_BIN / "rig"), "log", "-o", str(run_dir / "rig.lcmlog"), *url],
-        "sim_arm": [str(VENV_BIN / "sim_arm"), "--rig", args.rig, *url],
+        "sim_arm": [str(VENV_BIN / "sim_arm"), "--rig", args.rig, *url,
+                    *(["--can-loss", str(args.sim_can_loss)] if getattr(args, "sim_can_loss", 0) else [])],
         "arm_bridge": [str(VENV_BIN / "arm_bridge"), "--rig", args.rig, "--can-log", str(run_dir / "can.log"), *url],
         "vision_proc": [str(BUILD / "vision_proc" / "vision_proc"), "--rig", args.rig, *url],
         "controller": controller,
@@ -200,6 +204,11 @@ class Rig:
 
     def stop(self, order=STOP_ORDER) -> None:
         for name in [*order, *(n for n in self.procs if n not in order)]:
+            if name == "sim_arm" and order is FAILURE_STOP_ORDER:
+                # The simulator stands in for the hardware, which does not stop
+                # with the software: let it run past the module watchdog so the
+                # log shows how the arm came to rest.
+                time.sleep(SIM_RUNS_ON_AFTER_FAILURE_S)
             self.procs[name].stop()
 
 

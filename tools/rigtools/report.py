@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 from rigcommon.config import load_rig  # noqa: E402
 
 from .run_log import load_run  # noqa: E402
-from .results import COLUMNS, fmt  # noqa: E402
+from .results import COLUMNS, fmt, limit_violations  # noqa: E402
 
 
 def add_arguments(parser) -> None:
@@ -64,6 +64,8 @@ def write_report(path: Path, rig_name: str | None = None) -> Path:
             paper = rig.tasks.get(r["task"], {}).get("paper")
             if paper:
                 md.append(f"\n{r['task']} — paper (seed 1): " + ", ".join(f"{k} = {v}" for k, v in paper.items()))
+            for problem in limit_violations(r):
+                md.append(f"\n**LIMIT VIOLATION in {r['task']}: {problem}**")
             if r.get("steady_state_error_px") is not None:
                 md.append(f"\n{r['task']}: steady-state error {r['steady_state_error_px']:.2f} px, rise time "
                           f"{fmt(r.get('rise_time_s'), '{:.2f}')} s, overshoot {fmt(r.get('overshoot_px'), '{:.2f}')} px")

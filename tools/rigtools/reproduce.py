@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
-from rigcommon.config import REPO_ROOT, load_rig
+from rigcommon.config import REPO_ROOT, load_rig, process_config
 
 from . import models
 from .reproduce_report import write_report
@@ -71,26 +71,33 @@ def train(weighting: str, reuse: bool) -> tuple[Path, float]:
     return path, time.monotonic() - t0
 
 
-def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path) -> dict:
+def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path, attempts: int = 2) -> dict:
+    """One `rig run`; a failed run (e.g. a bridge FAULT on a loaded machine) is
+    retried once, and the report says so."""
     argv = e.argv(model, runs / e.label)
-    say(f"{e.label}: {' '.join(a.replace(str(REPO_ROOT) + '/', '') for a in argv)}")
-    t0 = time.monotonic()
-    proc = subprocess.run(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    took = time.monotonic() - t0
     folder = out / e.label
-    shutil.rmtree(folder, ignore_errors=True)
-    folder.mkdir(parents=True)
-    (folder / "output.txt").write_text(proc.stdout)
-    run_dir = (runs / e.label / "latest").resolve()
     entry = {"label": e.label, "rig": e.rig, "law": e.law, "weighting": e.weighting, "feed_forward": e.feed_forward,
-             "command": " ".join(argv[1:]), "seconds": took, "exit": proc.returncode, "results": [],
-             "log": str(run_dir / "rig.lcmlog")}
-    if (run_dir / "results.json").exists():
+             "command": " ".join(argv[1:]), "results": [], "attempts": 0}
+    for attempt in range(1, attempts + 1):
+        say(f"{e.label}: {' '.join(a.replace(str(REPO_ROOT) + '/', '') for a in argv)}")
+        t0 = time.monotonic()
+        proc = subprocess.run(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        shutil.rmtree(folder, ignore_errors=True)
+        folder.mkdir(parents=True)
+        (folder / "output.txt").write_text(proc.stdout)
+        run_dir = (runs / e.label / "latest").resolve()
+        entry.update(seconds=time.monotonic() - t0, exit=proc.returncode, attempts=attempt,
+                     log=str(run_dir / "rig.lcmlog"))
+        if proc.returncode == 0:
+            break
+        reason = next((line for line in reversed(proc.stdout.splitlines()) if line.startswith("rig: ")
+                       and not line.startswith(("rig: stopped", "rig: stopping"))), "")
+        entry.setdefault("first_failure", reason[5:][:120])
+        say(f"{e.label} FAILED (exit {proc.returncode}): {reason}; see {folder / 'output.txt'}")
+    if (run_dir / "results.json").exists() and proc.returncode == 0:
         entry["results"] = json.loads((run_dir / "results.json").read_text())
         for png in run_dir.glob("*.png"):
             shutil.copy(png, folder / png.name)
-    if proc.returncode != 0:
-        say(f"{e.label} FAILED (exit {proc.returncode}); see {folder / 'output.txt'}")
     return entry
 
 
@@ -110,8 +117,8 @@ def run(args) -> int:
         say(f"{weighting} KSOM: {path.name} ({seconds:.1f} s), ksom_analyze → {folder}")
     entries = [run_experiment(e, trained[e.weighting]["model"] if e.weighting else None, out, runs)
                for e in selected]
-    report = write_report(out, entries, trained, load_rig("powercube7"), load_rig("vertical2"),
-                          started, time.monotonic() - t0)
+    kp = float(process_config("controller", "powercube7")["kp"])
+    report = write_report(out, entries, trained, load_rig("powercube7"), kp, started, time.monotonic() - t0)
     say(f"wrote {report} in {(time.monotonic() - t0) / 60:.1f} min")
     return 0 if all(e["exit"] == 0 for e in entries) else 1
 

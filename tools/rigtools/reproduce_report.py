@@ -24,13 +24,15 @@ POWERCUBE7_COLUMNS = ["ksom-min-norm", "ksom-weighted", "ksom-min-norm-ff", "kso
 
 # Why a goal is missed, by figure: stated once here, shown only beside a miss,
 # and backed by the side-by-side columns of the same table.
-LIMITS = {
-    "positioning": "the tracker's noise (≈0.03 px per coordinate) and the KSOM's local ΣhA at the goal set the floor "
-                   "the proportional loop settles to",
-    "tracking": "without feed-forward the proportional loop lags by v/Kp (2 cm/s at Kp = 1 s⁻¹ ≈ 20 mm); with "
-                "feed-forward the residual is the error of the learnt ΣhA (compare the ibvs-global-ff column, "
-                "which uses the exact model Jacobian) and the 30 Hz, ≈40 ms-delayed feature loop",
-}
+def limits(speed_m_s: float, kp: float) -> dict[str, str]:
+    return {
+        "positioning": "the tracker's noise (≈0.03 px per coordinate) and the KSOM's local ΣhA at the goal set the "
+                       "floor the proportional loop settles to",
+        "tracking": f"without feed-forward the proportional loop lags by v/Kp ({100 * speed_m_s:g} cm/s at "
+                    f"Kp = {kp:g} s⁻¹ ≈ {1e3 * speed_m_s / kp:.0f} mm); with feed-forward the residual is the error "
+                    "of the learnt ΣhA on the 7×7×7 lattice (compare the ibvs-global-ff column: the same loop with "
+                    "the exact model Jacobian) and the 30 Hz, ≈40 ms-delayed feature loop",
+    }
 
 
 def by_task(entry: dict) -> dict[str, dict]:
@@ -66,7 +68,7 @@ def best(entries: dict, labels, task: str, key: str):
     return min(values) if values else (None, None)
 
 
-def goals_table(entries: dict, travel: dict) -> list[str]:
+def goals_table(entries: dict, travel: dict, why: dict[str, str]) -> list[str]:
     rows = ["| goal | measured | result | what limits it |", "|---|---|---|---|"]
 
     def row(text, value, label, bound, limit):
@@ -77,11 +79,11 @@ def goals_table(entries: dict, travel: dict) -> list[str]:
     for w, line_goal in (("min-norm", 0.35), ("weighted", 0.6)):
         labels = [f"ksom-{w}", f"ksom-{w}-ff"]
         row(f"positioning final error ≤ 0.05 px, ksom {w}", *best(entries, labels, "positioning", "final_error_px"),
-            0.05, LIMITS["positioning"])
+            0.05, why["positioning"])
         row(f"line r.m.s. ≤ {line_goal} mm, ksom {w}", *best(entries, labels, "line", "rms_error_mm"), line_goal,
-            LIMITS["tracking"])
+            why["tracking"])
         row(f"ellipse r.m.s. ≤ 0.3 mm, ksom {w}", *best(entries, labels, "ellipse", "rms_error_mm"), 0.3,
-            LIMITS["tracking"])
+            why["tracking"])
     for task in ("line", "ellipse"):
         a, b = travel.get("ksom-min-norm", {}).get(task), travel.get("ksom-weighted", {}).get(task)
         ok = None if a is None or b is None else b < a
@@ -112,7 +114,7 @@ def seed1_table(entries: dict, cfg, travel: dict) -> list[str]:
         p = paper[t]
         add(t, "r.m.s. error (mm)", "rms_error_mm", f"{p.get('rms_mm_min_norm')} / {p.get('rms_mm_weighted')}")
         add(t, "r.m.s. error (px)", "rms_error_px", f"{p.get('rms_px_min_norm')} / {p.get('rms_px_weighted')}")
-        add(t, "max error (px)", "max_error_px", "±3 px (line), ±1 px (ellipse), Figs 13, 19")
+        add(t, "max error (px)", "max_error_px", "±3 px, Fig. 13" if t == "line" else "±1 px, Fig. 19")
         rows.append(f"| {t} | joint-3 travel (rad) | smaller with weighted (Figs 15, 21) | "
                     + " | ".join("—" if t not in travel.get(c, {}) else f"{travel[c][t]:.3f}" for c in cols) + " |")
     for t in ("positioning", "line", "ellipse"):
@@ -178,7 +180,7 @@ def configuration_figure(entries: dict, cfg, out: Path) -> list[tuple[str, Path]
     return figs
 
 
-def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, cfg2, started: datetime,
+def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: float, started: datetime,
                  seconds: float) -> Path:
     entries = {e["label"]: e for e in entry_list}
     travel = {e["label"]: joint3_travel(e) for e in entry_list if e["rig"] == "powercube7"}
@@ -192,16 +194,18 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, cfg2, s
           f"* date: {started:%Y-%m-%d %H:%M} UTC; took {seconds / 60:.1f} min",
           f"* machine: {cpu}, {os.cpu_count()} cores; git {rev}",
           f"* line at {cfg7.tasks['line']['speed_m_s'] * 100:g} cm/s, ellipse period {cfg7.tasks['ellipse']['period_s']:g} s "
-          "(the paper gives no speed); Kp = 1 s⁻¹ (the paper's 0.05 read literally is a 20 s time constant)", ""]
+          f"(the paper gives no speed); Kp = {kp:g} s⁻¹ (the paper's 0.05 read literally is a 20 s time constant)", ""]
     md += ["## Training", ""] + [f"* {w}: `{Path(t['model']).name}`, {t['seconds']:.1f} s (training and caching)"
                                  for w, t in trained.items()] + [""]
-    md += ["## Goals", ""] + goals_table(entries, travel) + [""]
+    why = limits(cfg7.tasks["line"]["speed_m_s"], kp)
+    md += ["## Goals", ""] + goals_table(entries, travel, why) + [""]
     md += ["## Seed 1 (KSOM, PowerCube 7-DOF): paper vs rig", "",
            "Columns: the law, the map's weighting, `-ff` = with the target's image velocity fed forward.", ""]
     md += seed1_table(entries, cfg7, travel) + [""]
     md += ["## Seed 2 (PD + RBF gravity compensation, 2-DOF vertical arm)", ""] + seed2_table(entries) + [""]
-    md += ["## Runs", "", "| experiment | command | exit | time (s) |", "|---|---|---|---|"]
-    md += [f"| {e['label']} | `rig {e['command'].replace(str(REPO_ROOT) + '/', '')}` | {e['exit']} | {e['seconds']:.0f} |"
+    md += ["## Runs", "", "| experiment | command | exit | attempts | time (s) |", "|---|---|---|---|---|"]
+    md += [f"| {e['label']} | `rig {e['command'].replace(str(REPO_ROOT) + '/', '')}` | {e['exit']} | "
+           f"{e['attempts']}{' (' + e['first_failure'] + ')' if e.get('first_failure') else ''} | {e['seconds']:.0f} |"
            for e in entry_list] + [""]
     figures = []
     for w in trained:

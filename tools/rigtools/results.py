@@ -20,6 +20,17 @@ def paper_line(result, rig) -> str:
     return "  paper: " + ", ".join(f"{k} {v}" for k, v in paper.items())
 
 
+def limit_violations(result: dict) -> list[str]:
+    """What crossed a Table 1 limit in this task, if anything."""
+    out = []
+    margin, speed = result.get("min_joint_limit_margin_rad"), result.get("max_joint_speed_ratio")
+    if margin is not None and margin <= 0:
+        out.append(f"joint limit crossed by {-margin:.3f} rad")
+    if speed is not None and speed > 1:
+        out.append(f"joint speed {speed:.2f}x its limit")
+    return out
+
+
 def print_results(results: list[dict], rig) -> None:
     widths = [max(len(title), 8) for _, title, _ in COLUMNS]
     print("  ".join(title.rjust(w) for (_, title, _), w in zip(COLUMNS, widths)))
@@ -34,3 +45,5 @@ def print_results(results: list[dict], rig) -> None:
             extra += f"  lost: {lost}"
         if extra:
             print(extra)
+        for problem in limit_violations(r):
+            print(f"  LIMIT VIOLATION in {r['task']}: {problem}")
