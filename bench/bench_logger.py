@@ -23,8 +23,8 @@ from rigcommon.netns import require_isolated  # noqa: E402
 from rigtools.messages import log_stats  # noqa: E402
 from test_logger import start_logger, stop_logger, target  # noqa: E402
 
-SMALL_RATES = (5_000, 10_000, 20_000, 40_000, 80_000)
-FRAME_RATES = (60, 120, 240, 480, 960)
+SMALL_RATES = (10_000, 20_000, 40_000, 80_000, 160_000, 320_000)
+FRAME_RATES = (60, 240, 960, 1920, 3840)
 
 
 def frame(seq: int) -> bytes:

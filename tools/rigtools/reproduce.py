@@ -97,7 +97,8 @@ def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path, att
     if (run_dir / "results.json").exists() and proc.returncode == 0:
         entry["results"] = json.loads((run_dir / "results.json").read_text())
         for png in run_dir.glob("*.png"):
-            shutil.copy(png, folder / png.name)
+            if not png.name.startswith("ksom-fig"):     # the KSOM figures are in ksom-analysis-*/
+                shutil.copy(png, folder / png.name)
     return entry
 
 
