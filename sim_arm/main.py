@@ -79,6 +79,7 @@ def main(argv=None) -> int:
     import rig as rigtypes
     from arm_bridge.canbus import bus_settings, open_bus
     from rigcommon.heartbeat import Heartbeat
+    from rigcommon.lcm_decode import Undecodable, decode
     from rigcommon.netns import require_isolated
 
     from .module_bus import ModuleBus
@@ -116,8 +117,8 @@ def main(argv=None) -> int:
 
     def on_target(_channel, data):
         try:
-            msg = rigtypes.target_t.decode(data)
-        except ValueError:
+            msg = decode(rigtypes.target_t, data)
+        except Undecodable:
             hb.errors += 1
             hb.count("target_undecodable")
             return
@@ -125,7 +126,9 @@ def main(argv=None) -> int:
         if not sim.on_target(msg):
             hb.count("target_rejected")
 
-    lc.subscribe(config.channel("target"), on_target)
+    hb.counters["target_undecodable"] = hb.counters["target_rejected"] = 0
+    # Deep queue: a burst of TARGETs is read and counted, not dropped unseen by liblcm (30).
+    lc.subscribe(config.channel("target"), on_target).set_queue_capacity(2000)
     truth_camera = 0   # SIM_TRUTH goes out with this camera's frames (the fastest)
     for i, cam in enumerate(rig.cameras):
         if cam.rate_hz > rig.cameras[truth_camera].rate_hz:

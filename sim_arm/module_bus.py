@@ -14,7 +14,10 @@
 
 Frames not addressed to a host→module id (0x0C1..0x0DF, 0x0E1..0x0FF, 0x100)
 are ignored: udp_multicast delivers every bus's own frames back to it, so the
-modules' replies come back here too. With `bitrate`, every frame occupies the
+modules' replies come back here too. Every other frame is counted once:
+handled, malformed (by DecodeError class), for a module id that is not
+here (`foreign_module`), or with an id that is neither a host nor a reply
+id (`foreign_id`). With `bitrate`, every frame occupies the
 modelled bus for `canbus.frame_bits(dlc) / bitrate` s: a request is handled
 when its transmission would be complete and its reply is sent when the
 modelled bus has carried it, so the cycle rate a host achieves is one a real
@@ -54,7 +57,9 @@ class ModuleBus:
         self.lock = threading.RLock()
         self.rx = 0                  # host frames handled
         self.tx = 0                  # replies sent
-        self.ignored = 0             # own echoes, other ids, other modules
+        self.ignored = 0             # reply ids (own echoes), error and remote frames
+        self.foreign_module = 0      # host frames for module ids that are not on this bus
+        self.foreign_id = 0          # ids that are neither host→module nor reply ids
         self.malformed: Counter[str] = Counter()   # by DecodeError class name
         self.send_errors = 0
         self.last_error = ""
@@ -97,8 +102,14 @@ class ModuleBus:
 
     def dispatch(self, msg: can.Message) -> int:
         """Handle one received frame (replies queued or sent); returns 1 if handled."""
-        if msg.is_error_frame or msg.is_remote_frame or not is_host_frame(msg.arbitration_id):
+        if msg.is_error_frame or msg.is_remote_frame:
             self.ignored += 1
+            return 0
+        if not is_host_frame(msg.arbitration_id):
+            if c.ID_ACK + c.MIN_MODULE <= msg.arbitration_id <= c.ID_ACK + c.MAX_MODULE:
+                self.ignored += 1
+            else:
+                self.foreign_id += 1
             return 0
         now = self.clock()
         ready = self._occupy(now, msg.dlc)
@@ -111,7 +122,7 @@ class ModuleBus:
         else:
             mid = msg.arbitration_id & 0x1F
             if mid not in self.modules:
-                self.ignored += 1
+                self.foreign_module += 1
                 return 0
             targets = [self.modules[mid]]
         replies = []
@@ -182,6 +193,7 @@ class ModuleBus:
     def counters(self) -> dict[str, int]:
         """For PROCESS_STATUS."""
         out = {"can_rx": self.rx, "can_tx": self.tx, "can_ignored": self.ignored,
+               "can_foreign_module": self.foreign_module, "can_foreign_id": self.foreign_id,
                "can_send_errors": self.send_errors, "can_lost_injected": self.lost}
         out.update({f"can_malformed_{k}": v for k, v in self.malformed.items()})
         return out

@@ -147,7 +147,7 @@ def test_malformed_frames_are_counted_and_not_answered():
             mbus.poll(0.05)
         assert mbus.malformed == {"WrongDlc": 1, "BadPayload": 2}
         assert mbus.rx == 1 and mbus.tx == 1
-        assert mbus.ignored >= 1
+        assert mbus.foreign_module == 1   # module 9
         assert "0A 99" in mbus.last_error or "0x44" in mbus.last_error
     finally:
         server.shutdown()
