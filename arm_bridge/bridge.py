@@ -3,8 +3,11 @@
 in between, ARM_STATUS / CAN_TRAFFIC / PROCESS_STATUS out.
 
 Commands: only the latest valid one is kept (each is checked on arrival,
-every rejection counted); LCM's own queue is left at its default because a
-capacity-1 queue keeps the *oldest* message (drake#15234).
+every rejection counted, undecodable ones too). The LCM queues are deep
+(a capacity-1 queue keeps the *oldest* message, drake#15234, and liblcm's
+default of 30 drops the rest of a burst unseen), so every message that
+reaches the bridge is counted; reading them is bounded per cycle, so a
+flood of messages cannot stall the control cycle.
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ import time
 import rig
 from rigcommon.config import channel
 from rigcommon.heartbeat import Heartbeat
+from rigcommon.lcm_decode import Undecodable, decode
 
 from . import codec as c
 from .driver import PowerCubeDriver
@@ -26,6 +30,8 @@ log = logging.getLogger("arm_bridge")
 S = rig.joint_status_t
 MOTION_FOR = {"velocity": c.FVEL_EXT, "current": c.FCUR_EXT, "ramp": c.FRAMP_EXT}
 PARAM_FOR = {"velocity": c.P_VELOCITY, "current": c.P_CURRENT}
+QUEUE_CAPACITY = 2000          # LCM messages per subscription waiting to be read
+DRAIN_FRACTION = 0.25          # at most this part of a cycle reading LCM at its start
 
 
 class Bridge:
@@ -37,17 +43,18 @@ class Bridge:
         self.ids = [j.module_id for j in self.joints]
         self.session = session if session is not None else secrets.randbits(63)
         self.limits = [JointLimits.from_joint(j, settings) for j in self.joints]
-        self.gate = CommandGate(self.n, self.session, settings)
+        self.gate = CommandGate(self.n, self.session, settings, joints=self.joints)
         self.boundary = SafetyBoundary(self.limits, settings)
         self.can_log = can_log
         self._traffic: list[tuple[int, object]] = []
         self.driver = PowerCubeDriver(bus, clock=clock, on_frame=self._on_frame)
         self.hb = Heartbeat(lc, name)
-        for reason in REASONS:
+        for reason in ("undecodable",) + REASONS:
             self.hb.counters[f"rejected_{reason}"] = 0
+        self.hb.counters["request_undecodable"] = self.hb.counters["request_wrong_session"] = 0
         self.ch_status, self.ch_traffic = channel("status"), channel("can_traffic")
-        lc.subscribe(channel("command"), self._on_command)
-        lc.subscribe(channel("bridge_request"), self._on_request)
+        for name, handler in (("command", self._on_command), ("bridge_request", self._on_request)):
+            lc.subscribe(channel(name), handler).set_queue_capacity(QUEUE_CAPACITY)
         # state
         self.state = S.STARTING
         self.message = "starting"
@@ -76,9 +83,9 @@ class Bridge:
     def _on_command(self, _channel, data) -> None:
         self.hb.rx += 1
         try:
-            cmd = rig.joint_command_t.decode(data)
-        except (ValueError, IndexError) as exc:
-            self._reject("undecodable", f"{exc}", first=self.hb.counters.get("rejected_undecodable", 0) == 0)
+            cmd = decode(rig.joint_command_t, data)
+        except Undecodable as exc:
+            self._reject("undecodable", f"{exc}", first=self.hb.counters["rejected_undecodable"] == 0)
             return
         rejection = self.gate.check(cmd, self.clock(), int(time.time() * 1e6))
         if rejection is not None:
@@ -95,8 +102,8 @@ class Bridge:
 
     def _on_request(self, _channel, data) -> None:
         try:
-            req = rig.bridge_request_t.decode(data)
-        except (ValueError, IndexError):
+            req = decode(rig.bridge_request_t, data)
+        except Undecodable:
             self.hb.count("request_undecodable")
             return
         if req.session != self.session:
@@ -166,9 +173,13 @@ class Bridge:
         self.stop()
 
     def _drain_lcm(self) -> None:
+        """Read what has arrived, for at most DRAIN_FRACTION of a cycle (the rest waits)."""
         fd = self.lc.fileno()
+        end = self.clock() + DRAIN_FRACTION * self.s.period
         while select.select([fd], [], [], 0)[0]:
             self.lc.handle()
+            if self.clock() >= end:
+                break
 
     def cycle(self) -> None:
         self._drain_lcm()
@@ -368,7 +379,9 @@ class Bridge:
             self._rate_t, self._rate_n = now, 0
         d = self.driver
         self.hb.counters.update(can_sent=d.sent, can_received=d.received, can_timeouts=d.timeouts,
-                                can_stray=d.stray, cycles=self.cycles, overruns=self.overruns)
+                                can_stray=d.stray, can_late=d.late_replies, can_unsolicited=d.unsolicited,
+                                can_unknown_module=d.unknown_module, can_foreign_id=d.foreign,
+                                cycles=self.cycles, overruns=self.overruns)
         for name, value in d.decode_errors.items():
             self.hb.counters[f"can_decode_{name}"] = value
         self.hb.poll(now)

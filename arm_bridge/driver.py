@@ -2,8 +2,16 @@
 startup (find, reset, home, check limits) and the per-cycle exchange.
 
 Every frame sent and received goes to `on_frame(direction, can.Message)`
-(CAN_TRAFFIC mirror, CAN log). udp_multicast returns our own frames: only
-reply ids 0x0A1..0x0BF are read.
+(CAN_TRAFFIC mirror, CAN log). udp_multicast returns our own frames: host
+ids (0x0C1..0x0FF, 0x100) are skipped; reply ids 0x0A1..0x0BF are read;
+any other id is counted as foreign (and mirrored).
+
+Every reply frame read ends up in exactly one place: the reply to a
+request of this exchange, a late reply to a request that timed out
+(`late`), or it is counted and dropped: malformed (`decode_errors` by
+class), from a module that is not ours (`unknown_module`), or well-formed
+but answering nothing we asked (`unsolicited`: wrong echo, duplicate).
+A malformed frame never takes the place of the reply it pretends to be.
 """
 from __future__ import annotations
 
@@ -16,6 +24,13 @@ import can
 from . import codec as c
 
 TX, RX = 1, 2
+MAX_OVERDUE = 256                  # timed-out requests remembered for their late replies
+
+
+def is_host_id(arbitration_id: int) -> bool:
+    return (arbitration_id == c.ID_ALL
+            or c.ID_GET + c.MIN_MODULE <= arbitration_id <= c.ID_GET + c.MAX_MODULE
+            or c.ID_SET + c.MIN_MODULE <= arbitration_id <= c.ID_SET + c.MAX_MODULE)
 
 
 class StartupError(RuntimeError):
@@ -40,10 +55,16 @@ class PowerCubeDriver:
         self.sent = 0
         self.received = 0
         self.timeouts = 0
-        self.stray = 0                 # replies nobody waited for (late, duplicate)
-        self.late: list[c.Reply] = []  # those replies, decoded, for the caller to use
+        self.stray = 0                 # reply frames nobody was waiting for at the time
+        self.late: list[c.Reply] = []  # late replies, decoded, for the caller to use
+        self.late_replies = 0          # of the strays: answers to requests that had timed out
+        self.unsolicited = 0           # well-formed replies to nothing asked (wrong echo, duplicate)
+        self.unknown_module = 0        # replies from module ids that are not ours
+        self.foreign = 0               # frames with ids that are neither host nor reply ids
         self.decode_errors: Counter[str] = Counter()
         self.last_decode_error = ""
+        self.module_ids: set[int] | None = None   # ours, once startup() knows them
+        self._overdue: dict[tuple[int, bytes], int] = {}   # timed-out request key -> count
 
     # ------------------------------------------------------------ frames
     def send(self, frame: c.Frame) -> None:
@@ -66,6 +87,10 @@ class PowerCubeDriver:
                 if self.on_frame:
                     self.on_frame(RX, msg)
                 return msg
+            if not is_host_id(msg.arbitration_id) or msg.is_error_frame or msg.is_remote_frame:
+                self.foreign += 1
+                if self.on_frame:
+                    self.on_frame(RX, msg)
             if self.clock() >= end:
                 return None
 
@@ -93,25 +118,49 @@ class PowerCubeDriver:
             if key is None:
                 self._stray(msg)
                 continue
-            k = waiting[key].pop(0)
-            if not waiting[key]:
-                del waiting[key]
+            k = waiting[key][0]
             try:
                 replies[k] = c.decode_reply(msg, expect=requests[k])
-            except c.DecodeError as exc:
-                self.decode_errors[type(exc).__name__] += 1
-                self.last_decode_error = str(exc)
-        self.timeouts += sum(len(v) for v in waiting.values())
+            except c.DecodeError as exc:   # keep waiting for the real reply
+                self._decode_error(exc)
+                continue
+            waiting[key].pop(0)
+            if not waiting[key]:
+                del waiting[key]
+        for key, ks in waiting.items():
+            self.timeouts += len(ks)
+            self._overdue[key] = self._overdue.get(key, 0) + len(ks)
+        while len(self._overdue) > MAX_OVERDUE:
+            del self._overdue[next(iter(self._overdue))]
         return replies
 
+    def _decode_error(self, exc: c.DecodeError) -> None:
+        self.decode_errors[type(exc).__name__] += 1
+        self.last_decode_error = str(exc)
+
     def _stray(self, msg) -> None:
+        """A reply frame no request of the current exchange matches."""
         self.stray += 1
         try:
-            self.late.append(c.decode_reply(msg))
+            reply = c.decode_reply(msg)
         except c.DecodeError as exc:
-            self.decode_errors[type(exc).__name__] += 1
-            self.last_decode_error = str(exc)
-        del self.late[:-64]
+            self._decode_error(exc)
+            return
+        if self.module_ids is not None and reply.module_id not in self.module_ids:
+            self.unknown_module += 1
+            return
+        data = bytes(msg.data)
+        for n in (2, 1):
+            key = (msg.arbitration_id, data[:n])
+            if self._overdue.get(key):
+                self._overdue[key] -= 1
+                if not self._overdue[key]:
+                    del self._overdue[key]
+                self.late_replies += 1
+                self.late.append(reply)
+                del self.late[:-64]
+                return
+        self.unsolicited += 1
 
     def take_late(self) -> list[c.Reply]:
         late, self.late = self.late, []
@@ -138,6 +187,7 @@ class PowerCubeDriver:
     def startup(self, joints, settings, log=print) -> list[ModuleInfo]:
         """Find every configured module, reset it, home it if needed, check its limits."""
         t, r = settings.startup_timeout_s, settings.startup_retries
+        self.module_ids = {j.module_id for j in joints}
         infos = []
         for j in joints:
             mid = j.module_id

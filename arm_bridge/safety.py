@@ -15,7 +15,8 @@ import rig
 MODES = {rig.joint_command_t.VELOCITY: "velocity", rig.joint_command_t.TORQUE: "torque",
          rig.joint_command_t.CURRENT: "current", rig.joint_command_t.POSITION: "position"}
 REASONS = ("before_first_status", "start_guard", "session", "stale", "joint_count",
-           "unknown_mode", "not_finite")
+           "unknown_mode", "not_finite", "out_of_range")
+RANGE_TOLERANCE = 1e-9   # relative: a controller saturating exactly at a limit is inside it
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,12 @@ class Settings:
         from rigcommon.config import ConfigError, reject_unknown_keys
         reject_unknown_keys(cls, cfg, where)
         values = dict(cfg)
+        for key, value in values.items():   # numbers must be numbers: a list or a string is a typo
+            default = cls.__dataclass_fields__[key].default
+            if isinstance(default, (int, float)) and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                raise ConfigError(f"{where}: {key}: expected a number, got {value!r}")
+            if isinstance(default, int) and not isinstance(default, bool) and not isinstance(value, int):
+                raise ConfigError(f"{where}: {key}: expected an integer, got {value!r}")
         if "poll" in values:
             values["poll"] = tuple(values["poll"])
             bad = set(values["poll"]) - {"velocity", "current"}
@@ -103,10 +110,16 @@ class CommandGate:
     started), is rejected; once tripped, the guard holds until that
     command stream has been silent for `start_guard_s` (the controller was
     restarted), so a left-over controller never takes over the arm.
+
+    With `joints` (config/rigs), a value beyond what the joint can physically
+    do (Table 1 velocity, max_current, k_t·max_current, [min, max] position)
+    is rejected as `out_of_range`: it is a controller bug, not a setpoint to
+    clamp. Within those, the bridge's own (scaled, margined) limits clamp.
     """
 
-    def __init__(self, n: int, session: int, settings: Settings):
+    def __init__(self, n: int, session: int, settings: Settings, joints=None):
         self.n, self.session, self.settings = n, session, settings
+        self.joints = list(joints) if joints is not None else None
         self.first_status: float | None = None
         self.guard_tripped = False
         self._last_guarded = 0.0
@@ -153,7 +166,26 @@ class CommandGate:
         bad = [i for i, v in enumerate(cmd.value) if not math.isfinite(v)]
         if bad:
             return "not_finite", f"value[{bad[0]}] = {cmd.value[bad[0]]!r}"
+        if self.joints is not None:
+            for i, (v, j) in enumerate(zip(cmd.value, self.joints)):
+                lo, hi, unit = physical_range(MODES[cmd.mode], j)
+                slack = RANGE_TOLERANCE * max(abs(lo), abs(hi))
+                if not lo - slack <= v <= hi + slack:
+                    return "out_of_range", (f"value[{i}] = {v:.6g} {unit} outside {j.name}'s "
+                                            f"[{lo:.6g}, {hi:.6g}] ({MODES[cmd.mode]} mode)")
         return None, ""
+
+
+def physical_range(mode: str, joint) -> tuple[float, float, str]:
+    """What a joint can do at all, from config/rigs (no margins, no scales)."""
+    if mode == "velocity":
+        return -joint.max_velocity, joint.max_velocity, "rad/s"
+    if mode == "current":
+        return -joint.max_current, joint.max_current, "A"
+    if mode == "torque":
+        t = joint.max_current * joint.torque_constant
+        return -t, t, "N·m"
+    return joint.min, joint.max, "rad"
 
 
 @dataclass

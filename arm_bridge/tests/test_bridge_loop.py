@@ -170,7 +170,7 @@ def test_velocity_decelerates_before_joint_limit():
     with Harness("powercube7", start=start, module_timeout_s=0.3) as h:
         h.past_guard()
         cmd = [0.0] * 7
-        cmd[4] = 10.0                                      # far above Table 1 (2.618)
+        cmd[4] = rig_cfg.joints[4].max_velocity            # full Table 1 speed (beyond it: rejected)
         peak_v, peak_q = 0.0, -10.0
         end = time.monotonic() + 0.8
         while time.monotonic() < end:
@@ -215,3 +215,26 @@ def test_halt_request_halts_until_reset_request():
         assert h.wait_status(lambda s: True).bridge_state == S.HALTED
         h.request(rig.bridge_request_t.RESET_FAULT)
         h.wait_status(lambda s: s.bridge_state == S.OK)
+
+
+def test_lcm_reading_is_bounded_per_cycle():
+    """A backlog of ARM_COMMANDs (a flood) is read for at most DRAIN_FRACTION of a
+    cycle at its start, the rest later: a flood cannot hold the control cycle."""
+    from arm_bridge.bridge import DRAIN_FRACTION, QUEUE_CAPACITY
+    h = Harness("powercube7")
+    try:
+        for _ in range(3 * QUEUE_CAPACITY):
+            h.lc.publish("ARM_COMMAND", b"not a joint_command_t")
+        time.sleep(0.3)                                   # liblcm's receive thread queues what fits
+        t0 = time.monotonic()
+        h.bridge._drain_lcm()
+        took = time.monotonic() - t0
+        first = h.bridge.hb.counters["rejected_undecodable"]
+        assert took < DRAIN_FRACTION * h.settings.period + 0.005, took
+        assert 0 < first < QUEUE_CAPACITY                  # the rest is still queued
+        while h.bridge.hb.counters["rejected_undecodable"] < QUEUE_CAPACITY:
+            h.bridge._drain_lcm()                         # ... and read in later cycles, every one counted
+        assert h.bridge.hb.counters["rejected_undecodable"] == QUEUE_CAPACITY
+    finally:
+        h.server.shutdown()
+        h.bus.shutdown()

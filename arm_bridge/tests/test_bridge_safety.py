@@ -62,6 +62,23 @@ def test_rejections(message, reason):
     assert g.counts[reason] == 2
 
 
+def test_values_beyond_the_joints_physical_range_rejected():
+    rig_cfg = load_rig("vertical2")
+    g = CommandGate(2, SESSION, settings(), joints=rig_cfg.joints)
+    g.status_published(10.0)
+    j = rig_cfg.joints[0]
+    t_max = j.max_current * j.torque_constant
+    for values, mode in (([j.max_velocity * 1.01, 0.0], V), ([0.0, -1e6], CUR),
+                         ([t_max * 1.5, 0.0], T), ([j.max + 0.01, 0.0], POS)):
+        r = g.check(cmd(values, mode=mode), 11.0, WALL)
+        assert r is not None and r.reason == "out_of_range", (values, mode)
+    assert g.counts["out_of_range"] == 4
+    j2 = rig_cfg.joints[1]
+    for values, mode in (([j.max_velocity, -j2.max_velocity], V),
+                         ([t_max, -j2.max_current * j2.torque_constant], T), ([j.min, j2.max], POS)):
+        assert g.check(cmd(values, mode=mode), 11.0, WALL) is None, (values, mode)
+
+
 def test_joint_count_field_must_match_values():
     m = cmd([0.1, 0.2])
     m.n = 3   # encode() would refuse; a decoded foreign message could disagree
