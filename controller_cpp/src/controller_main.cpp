@@ -7,9 +7,11 @@
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <functional>
 #include <iostream>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
+#include <vector>
 
 #include "controller/cli.hpp"
 #include "controller/controller_core.hpp"
@@ -36,10 +38,13 @@ Settings: config/controller.yaml (<rig>.*).
   --feed-forward        feed the target's image velocity forward (7-DOF)
   --lcm-url URL         LCM URL to subscribe on (default: LCM_DEFAULT_URL or config/transport.yaml)
   --publish-url URL     publish on another LCM instance (e.g. file:///out.lcmlog?mode=w)
+  --check               load and check the configuration and the model, then exit (0: fine)
   --help                this text
 
 Outputs are a function of the input messages only (utimes come from the
 inputs), except CONTROLLER_STATUS.step_ns and PROCESS_STATUS (wall clock).
+A message that is not exactly one valid encoding of its channel's type is
+skipped and counted (PROCESS_STATUS undecodable_<CHANNEL>).
 )";
 
 volatile std::sig_atomic_t g_stop = 0;
@@ -51,6 +56,39 @@ std::int64_t wall_utime() {
 }
 
 bool needs_isolation(const std::string& url) { return url.rfind("udpm://", 0) == 0 || url.find("://") == std::string::npos; }
+
+// One subscribed channel, decoded here rather than by LCM's typed
+// subscriptions: those drop an undecodable message unseen and let an
+// exception of the generated decoder (a corrupt length field) escape. A
+// message counts only if it decodes and uses every byte received.
+class Input {
+ public:
+  template <typename Msg>
+  static std::unique_ptr<Input> of(const std::string& channel, std::function<void(const Msg&)> handle) {
+    auto in = std::make_unique<Input>();
+    in->channel = channel;
+    in->decode_and_handle_ = [handle](const lcm::ReceiveBuffer* rbuf) {
+      Msg msg;  // a fresh message, as LCM's typed subscription gives
+      int used = -1;
+      try {
+        used = msg.decode(rbuf->data, 0, static_cast<int>(rbuf->data_size));
+      } catch (const std::exception&) {
+      }
+      if (used < 0 || static_cast<std::uint32_t>(used) != rbuf->data_size) return false;
+      handle(msg);
+      return true;
+    };
+    return in;
+  }
+  void on_message(const lcm::ReceiveBuffer* rbuf, const std::string&) {
+    if (!decode_and_handle_(rbuf)) ++undecodable;
+  }
+  std::string channel;
+  std::int64_t undecodable = 0;
+
+ private:
+  std::function<bool(const lcm::ReceiveBuffer*)> decode_and_handle_;
+};
 
 class Process {
  public:
@@ -64,7 +102,8 @@ class Process {
     out_.publish(status_channel, &o.status);
     ++tx_;
   }
-  void heartbeat(int8_t state, const Counters& c, const std::string& message) {
+  void heartbeat(int8_t state, const Counters& c, const std::string& message,
+                 const std::vector<std::unique_ptr<Input>>& inputs) {
     rig::process_status_t s;
     s.utime = wall_utime();
     s.seq = heartbeat_seq_++;
@@ -78,6 +117,11 @@ class Process {
     s.errors = c.rejected;
     s.counter_name = {"features", "statuses", "targets", "commands", "holds"};
     s.counter_value = {c.features, c.statuses, c.targets, c.commands, c.invalid};
+    for (const auto& in : inputs) {
+      s.counter_name.push_back("undecodable_" + in->channel);
+      s.counter_value.push_back(in->undecodable);
+      s.errors += in->undecodable;
+    }
     s.n_counters = static_cast<int16_t>(s.counter_name.size());
     const double steps = std::max<std::int64_t>(1, c.commands);
     s.metric_name = {"mean_step_ns"};
@@ -95,9 +139,13 @@ class Process {
   std::int64_t tx_ = 0, heartbeat_seq_ = 0;
 };
 
+std::string lattice_text(const Lattice& l) {
+  return std::to_string(l.nx) + "x" + std::to_string(l.ny) + "x" + std::to_string(l.nz);
+}
+
 int run(int argc, char** argv) {
   std::string rig_name, law, model_path, kp_opt, lcm_url_opt, publish_url;
-  bool feed_forward = false;
+  bool feed_forward = false, check = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {
@@ -105,6 +153,8 @@ int run(int argc, char** argv) {
       return 0;
     } else if (a == "--feed-forward") {
       feed_forward = true;
+    } else if (a == "--check") {
+      check = true;
     } else if (take_option(argc, argv, i, "--rig", &rig_name) || take_option(argc, argv, i, "--law", &law) ||
                take_option(argc, argv, i, "--model", &model_path) || take_option(argc, argv, i, "--kp", &kp_opt) ||
                take_option(argc, argv, i, "--lcm-url", &lcm_url_opt) ||
@@ -130,6 +180,11 @@ int run(int argc, char** argv) {
     if (law == "ksom") {
       const std::string path = model_path.empty() ? s.model_path : model_path;
       model = std::make_unique<KsomModel>(load_model_for(path, rig.name, rig::config_hash(rig.name)));
+      const Lattice& want = s.training.lattice;
+      if (!(model->lattice == want))
+        throw ModelFileError("KSOM model file " + path + ": trained on a " + lattice_text(model->lattice) +
+                             " lattice, but config/controller.yaml " + rig.name + ".ksom.lattice is " +
+                             lattice_text(want) + " (retrain with ksom_train)");
     }
     arm = std::make_unique<ArmController>(rig, s, law, kp, std::move(model));
   } else {
@@ -139,6 +194,10 @@ int run(int argc, char** argv) {
   }
 
   const std::string url = rig::lcm_url(lcm_url_opt);
+  if (check) {
+    std::printf("controller: configuration of rig %s, law %s is fine\n", rig.name.c_str(), law.c_str());
+    return 0;
+  }
   if (needs_isolation(url) || (!publish_url.empty() && needs_isolation(publish_url))) rig::require_isolated("controller");
   lcm::LCM in(url);
   if (!in.good()) throw std::runtime_error("cannot open LCM at " + url);
@@ -156,30 +215,28 @@ int run(int argc, char** argv) {
   // LCM drops the newest message when a subscription's queue is full: the
   // queues hold several seconds of input so that bursts (e.g. a log replayed
   // with speed=0) are all handled in order.
-  // (LCM decodes with the generated types and skips undecodable messages.)
-  lcm::LCM::HandlerFunction<rig::vision_features_t> on_features =
-      [&](const lcm::ReceiveBuffer*, const std::string&, const rig::vision_features_t* f) {
-        if (arm) proc.publish(arm->on_features(*f));
-        else planar->on_features(*f);
-      };
-  lcm::LCM::HandlerFunction<rig::joint_status_t> on_status =
-      [&](const lcm::ReceiveBuffer*, const std::string&, const rig::joint_status_t* s) {
-        if (arm) arm->on_status(*s);
-        else if (auto o = planar->on_status(*s)) proc.publish(*o);
-      };
-  lcm::LCM::HandlerFunction<rig::target_t> on_target =
-      [&](const lcm::ReceiveBuffer*, const std::string&, const rig::target_t* t) {
-        if (planar) planar->on_target(*t);
-      };
-  in.subscribe(rig::channel("features"), on_features)->setQueueCapacity(200);
-  in.subscribe(rig::channel("status"), on_status)->setQueueCapacity(2000);
-  if (planar) in.subscribe(rig::channel("target"), on_target)->setQueueCapacity(200);
+  std::vector<std::unique_ptr<Input>> inputs;
+  inputs.push_back(Input::of<rig::vision_features_t>(rig::channel("features"), [&](const rig::vision_features_t& f) {
+    if (arm) proc.publish(arm->on_features(f));
+    else planar->on_features(f);
+  }));
+  inputs.push_back(Input::of<rig::joint_status_t>(rig::channel("status"), [&](const rig::joint_status_t& s) {
+    if (arm) arm->on_status(s);
+    else if (auto o = planar->on_status(s)) proc.publish(*o);
+  }));
+  if (planar)
+    inputs.push_back(Input::of<rig::target_t>(rig::channel("target"), [&](const rig::target_t& t) {
+      planar->on_target(t);
+    }));
+  const int capacity[] = {200, 2000, 200};
+  for (size_t k = 0; k < inputs.size(); ++k)
+    in.subscribe(inputs[k]->channel, &Input::on_message, inputs[k].get())->setQueueCapacity(capacity[k]);
 
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
   const Counters& counters = arm ? arm->counters() : planar->counters();
   const std::string detail = "rig " + rig.name + ", law " + law;
-  proc.heartbeat(rig::process_status_t::STARTING, counters, detail);
+  proc.heartbeat(rig::process_status_t::STARTING, counters, detail, inputs);
   std::fprintf(stderr, "controller: %s on %s\n", detail.c_str(), url.c_str());
   auto next_heartbeat = std::chrono::steady_clock::now();
   const bool from_file = url.rfind("file://", 0) == 0;
@@ -199,11 +256,11 @@ int run(int argc, char** argv) {
       break;
     }
     if (std::chrono::steady_clock::now() >= next_heartbeat) {
-      proc.heartbeat(rig::process_status_t::RUNNING, counters, detail);
+      proc.heartbeat(rig::process_status_t::RUNNING, counters, detail, inputs);
       next_heartbeat += std::chrono::seconds(1);
     }
   }
-  proc.heartbeat(rig::process_status_t::STOPPING, counters, detail);
+  proc.heartbeat(rig::process_status_t::STOPPING, counters, detail, inputs);
   std::fprintf(stderr, "controller: stopped (%lld commands)\n", static_cast<long long>(counters.commands));
   return status;
 }

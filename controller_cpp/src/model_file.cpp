@@ -1,5 +1,7 @@
 #include "controller/model_file.hpp"
 
+#include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <iterator>
@@ -54,6 +56,25 @@ class Reader {
   size_t pos_ = 0;
 };
 
+// The whole file; a clear error when it cannot be opened or read (a directory, EIO, ...).
+std::string read_file(const std::string& path) {
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) {
+    const int err = errno;
+    throw ModelFileError("KSOM model file " + path + ": cannot open: " + std::strerror(err) +
+                         (err == ENOENT ? " (train one with ksom_train)" : ""));
+  }
+  std::string bytes;
+  char buf[1 << 16];
+  size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) bytes.append(buf, n);
+  const int err = errno;
+  const bool failed = std::ferror(f) != 0;
+  std::fclose(f);
+  if (failed) throw ModelFileError("KSOM model file " + path + ": cannot read: " + std::strerror(err));
+  return bytes;
+}
+
 }  // namespace
 
 void save_model(const std::string& path, const KsomModel& m, const ModelMetadata& meta) {
@@ -88,9 +109,7 @@ void save_model(const std::string& path, const KsomModel& m, const ModelMetadata
 }
 
 KsomModel load_model(const std::string& path, ModelMetadata* meta_out) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw ModelFileError("KSOM model file " + path + ": cannot open (missing? train one with ksom_train)");
-  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string bytes = read_file(path);
   Reader r(path, bytes);
   if (bytes.size() < sizeof(kMagic) || std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0)
     r.fail("not a KSOM model (bad magic)");

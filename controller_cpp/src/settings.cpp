@@ -1,19 +1,26 @@
 #include "controller/settings.hpp"
 
+#include <set>
 #include <vector>
 
 namespace ctrl {
 namespace {
 
-const char* kFile = "config/controller.yaml";
+// The file the sections come from, for messages (RIG_CONFIG_DIR may move it).
+std::string controller_file() { return rig::config_dir() + "/controller.yaml"; }
+
+// Every key a loader asks for ("powercube7.ksom.lattice"), so that what is
+// left in the file afterwards is a typo or a setting this program does not have.
+thread_local std::set<std::string> g_known;
 
 template <typename T>
 T get(const YAML::Node& n, const std::string& key, const T& fallback, const std::string& where) {
+  g_known.insert(where + "." + key);
   if (!n[key]) return fallback;
   try {
     return n[key].as<T>();
   } catch (const YAML::Exception& e) {
-    throw rig::ConfigError(std::string(kFile) + ": " + where + "." + key + ": " + e.what());
+    throw rig::ConfigError(controller_file() + ": " + where + "." + key + ": " + e.what());
   }
 }
 
@@ -21,7 +28,7 @@ std::vector<double> numbers(const YAML::Node& n, const std::string& key, size_t 
                             const std::vector<double>& fallback, const std::string& where) {
   const auto v = get<std::vector<double>>(n, key, fallback, where);
   if (v.size() != count)
-    throw rig::ConfigError(std::string(kFile) + ": " + where + "." + key + ": expected " + std::to_string(count) +
+    throw rig::ConfigError(controller_file() + ": " + where + "." + key + ": expected " + std::to_string(count) +
                            " numbers");
   return v;
 }
@@ -29,8 +36,21 @@ std::vector<double> numbers(const YAML::Node& n, const std::string& key, size_t 
 Decay decay(const YAML::Node& n, const std::string& key, const Decay& fallback, const std::string& where) {
   const auto v = numbers(n, key, 2, {fallback.initial, fallback.final}, where);
   if (v[0] <= 0 || v[1] <= 0)
-    throw rig::ConfigError(std::string(kFile) + ": " + where + "." + key + ": values must be > 0");
+    throw rig::ConfigError(controller_file() + ": " + where + "." + key + ": values must be > 0");
   return {v[0], v[1]};
+}
+
+void reject_unknown_keys(const YAML::Node& n, const std::string& where) {
+  if (!n.IsMap()) throw rig::ConfigError(controller_file() + ": " + where + ": expected a mapping");
+  for (const auto& item : n) {
+    const std::string path = where + "." + item.first.as<std::string>();
+    if (g_known.count(path)) continue;
+    const auto below = g_known.lower_bound(path + ".");
+    if (item.second.IsMap() && below != g_known.end() && below->rfind(path + ".", 0) == 0)
+      reject_unknown_keys(item.second, path);
+    else
+      throw rig::ConfigError(controller_file() + ": " + path + ": unknown key (a typo? see the keys in the file's comments)");
+  }
 }
 
 Vec6 vec6(const std::vector<double>& v) {
@@ -48,6 +68,7 @@ std::string resolve_path(const std::string& path) {
 
 ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   const std::string w = rig.name;
+  g_known.clear();
   ArmSettings a;
   a.law = get<std::string>(s, "law", a.law, w);
   a.model_path = resolve_path(get<std::string>(s, "model", "build/ksom_" + rig.name + ".ksom", w));
@@ -65,10 +86,10 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   const auto lat = numbers(k, "lattice", 3, {7, 7, 7}, wk);
   a.training.lattice = {int(lat[0]), int(lat[1]), int(lat[2])};
   for (double d : lat)
-    if (d < 2 || d > 64) throw rig::ConfigError(std::string(kFile) + ": " + wk + ".lattice: sizes must be 2..64");
+    if (d < 2 || d > 64) throw rig::ConfigError(controller_file() + ": " + wk + ".lattice: sizes must be 2..64");
   a.training.weights = vec6(numbers(k, "weights", 6, {1, 1, 1, 1, 1, 1}, wk));
   if ((a.training.weights.array() <= 0).any())
-    throw rig::ConfigError(std::string(kFile) + ": " + wk + ".weights must be > 0");
+    throw rig::ConfigError(controller_file() + ": " + wk + ".weights must be > 0");
   a.servo_sigma = get<double>(k, "servo_sigma", a.servo_sigma, wk);
 
   const YAML::Node t = k["training"] ? k["training"] : YAML::Node(YAML::NodeType::Map);
@@ -94,16 +115,18 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   a.ibvs_weights = vec6(numbers(ib, "weights", 6, {1, 1, 1, 1, 1, 1}, w + ".ibvs"));
   a.relinearize_px = get<double>(ib, "relinearize_px", a.relinearize_px, w + ".ibvs");
   if (a.law != "ksom" && a.law != "ibvs-global" && a.law != "ibvs-local")
-    throw rig::ConfigError(std::string(kFile) + ": " + w + ".law '" + a.law + "' is not ksom, ibvs-global or ibvs-local");
+    throw rig::ConfigError(controller_file() + ": " + w + ".law '" + a.law + "' is not ksom, ibvs-global or ibvs-local");
+  reject_unknown_keys(s, w);
   return a;
 }
 
 PlanarSettings load_planar_settings(const rig::Rig& rig, const YAML::Node& s) {
   const std::string w = rig.name;
+  g_known.clear();
   PlanarSettings p;
   p.law = get<std::string>(s, "law", p.law, w);
   if (p.law != "pd" && p.law != "pd-rbf")
-    throw rig::ConfigError(std::string(kFile) + ": " + w + ".law '" + p.law + "' is not pd or pd-rbf");
+    throw rig::ConfigError(controller_file() + ": " + w + ".law '" + p.law + "' is not pd or pd-rbf");
   const auto t = numbers(s, "default_target_px", 2, {80, 15}, w);
   p.default_target_px = {t[0], t[1]};
   p.stale_after_s = get<double>(s, "stale_after_s", p.stale_after_s, w);
@@ -133,6 +156,7 @@ PlanarSettings load_planar_settings(const rig::Rig& rig, const YAML::Node& s) {
   const auto widths = numbers(c, "rbf_widths", 2, {30, 20}, wc);
   q.widths = {widths[0], widths[1]};
   q.use_rbf = p.law == "pd-rbf";
+  reject_unknown_keys(s, w);
   return p;
 }
 
