@@ -9,6 +9,7 @@
 #include <cstring>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "rig_common/config.hpp"
 #include "rig_common/netns.hpp"
@@ -22,7 +23,7 @@ volatile std::sig_atomic_t g_stop = 0;
 void on_signal(int) { g_stop = 1; }
 
 const char* kUsage =
-    "usage: vision_proc --rig powercube7|vertical2 [--lcm-url URL] [--publish-url URL]\n"
+    "usage: vision_proc --rig powercube7|vertical2 [--lcm-url URL] [--publish-url URL] [--check]\n"
     "\n"
     "Tracks the end-effector and target LEDs in the rig's camera channels\n"
     "(config/rigs/<rig>.yaml cameras[].channel, settings in config/vision.yaml)\n"
@@ -33,7 +34,8 @@ const char* kUsage =
     "                     else config/transport.yaml). file:///x.lcmlog?speed=0 replays\n"
     "                     a log; the process exits at its end.\n"
     "  --publish-url URL  publish on another LCM instance (e.g. file:///out.lcmlog?mode=w)\n"
-    "  --quiet            no per-image log lines\n";
+    "  --quiet            no per-image log lines\n"
+    "  --check            load and check the configuration, then exit (0: fine)\n";
 
 int64_t wall_utime() {
   return std::chrono::duration_cast<std::chrono::microseconds>(
@@ -44,6 +46,25 @@ bool is_local_url(const std::string& url) {
   return url.rfind("file://", 0) == 0 || url.rfind("memq://", 0) == 0;
 }
 
+// image_t from the network, untrusted: the generated decoder sizes `data`
+// from the message's own `size` field before checking it against the bytes
+// received (a corrupt field would allocate up to 2 GB or throw), and accepts
+// bytes left over at the end. Returns false for anything but one exact image_t.
+bool decode_image(const lcm::ReceiveBuffer* rbuf, rig::image_t& image) {
+  constexpr std::uint32_t kSizeAt = 8 + 8 + 8 + 4 + 4 + 4 + 1;  // hash utime seq width height stride format
+  const auto* p = static_cast<const unsigned char*>(rbuf->data);
+  const std::uint32_t n = rbuf->data_size;
+  if (n < kSizeAt + 4) return false;
+  const std::int64_t size = static_cast<std::int32_t>(std::uint32_t(p[kSizeAt]) << 24 | std::uint32_t(p[kSizeAt + 1]) << 16 |
+                                                      std::uint32_t(p[kSizeAt + 2]) << 8 | p[kSizeAt + 3]);
+  if (size < 0 || size != static_cast<std::int64_t>(n) - (kSizeAt + 4)) return false;
+  try {
+    return image.decode(rbuf->data, 0, static_cast<int>(n)) == static_cast<int>(n);
+  } catch (const std::exception&) {
+    return false;
+  }
+}
+
 struct App {
   vision::Tracker& tracker;
   lcm::LCM& out;
@@ -52,7 +73,7 @@ struct App {
   rig::image_t image;  // decoded into in place: no allocation after the first frame
   rig::vision_features_t messages[2];
   vision::TimingWindow window;
-  std::int64_t decode_failures = 0;
+  std::vector<std::int64_t> undecodable;  // per camera channel
   std::int64_t last_log_us = 0, suppressed = 0;
 
   void log_bad(const std::string& channel, const std::string& what) {
@@ -69,8 +90,8 @@ struct App {
     const auto received = std::chrono::steady_clock::now();
     const int camera = tracker.camera_index(channel);
     if (camera < 0) return;
-    if (image.decode(rbuf->data, 0, rbuf->data_size) < 0) {
-      ++decode_failures;
+    if (!decode_image(rbuf, image)) {
+      ++undecodable[camera];
       tracker.count_undecodable(camera);
       log_bad(channel, "undecodable image_t (" + std::to_string(rbuf->data_size) + " bytes)");
       return;
@@ -90,6 +111,11 @@ struct App {
 
   void publish_status(double period_s, std::int8_t state, const std::string& message) {
     auto s = vision::make_status(tracker, window, period_s, state, message);
+    for (int i = 0; i < tracker.n_cameras(); ++i) {
+      s.counter_name.push_back("undecodable_" + tracker.cameras()[i].channel);
+      s.counter_value.push_back(undecodable[i]);
+    }
+    s.n_counters = static_cast<std::int16_t>(s.counter_name.size());
     s.utime = wall_utime();
     static std::int64_t seq = 0;
     s.seq = seq++;
@@ -102,7 +128,7 @@ struct App {
 
 int main(int argc, char** argv) {
   std::string rig_name, url_arg, publish_url;
-  bool quiet = false;
+  bool quiet = false, check = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&]() -> std::string {
@@ -114,6 +140,7 @@ int main(int argc, char** argv) {
     else if (a == "--lcm-url") url_arg = value();
     else if (a == "--publish-url") publish_url = value();
     else if (a == "--quiet") quiet = true;
+    else if (a == "--check") check = true;
     else { std::fprintf(stderr, "vision_proc: unknown argument %s\n%s", a.c_str(), kUsage); return 2; }
   }
   if (rig_name.empty()) { std::fprintf(stderr, "vision_proc: --rig is required\n%s", kUsage); return 2; }
@@ -130,6 +157,10 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "vision_proc: configuration error: %s\n", e.what());
     return 2;
   }
+  if (check) {
+    std::printf("vision_proc: configuration of rig %s is fine\n", rig_name.c_str());
+    return 0;
+  }
   if (publish_url.empty()) publish_url = url;
   if (!is_local_url(url) || !is_local_url(publish_url)) rig::require_isolated("vision_proc");
 
@@ -143,7 +174,8 @@ int main(int argc, char** argv) {
       return 1;
     }
   }
-  App app{*tracker, separate_out ? *separate_out : in, features_channel, status_channel, quiet, {}, {}, {}, 0, 0, 0};
+  App app{*tracker, separate_out ? *separate_out : in, features_channel, status_channel, quiet, {}, {}, {},
+          std::vector<std::int64_t>(tracker->n_cameras(), 0), 0, 0};
   for (const auto& cam : tracker->cameras()) in.subscribe(cam.channel, &App::on_frame, &app);
 
   struct sigaction sa{};
