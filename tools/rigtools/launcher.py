@@ -17,9 +17,10 @@ from pathlib import Path
 import lcm
 
 import rig
-from rigcommon.config import REPO_ROOT, channel, lcm_url, load_rig, process_config
+from rigcommon.config import REPO_ROOT, ConfigError, channel, lcm_url, load_rig, process_config
 from rigcommon.netns import isolation_problem
 
+from . import prestart
 from .messages import ChannelStats, read_log
 from .models import analyze, ensure_model
 from .procs import ManagedProcess, describe_exit
@@ -224,8 +225,13 @@ def run(args) -> int:
 def launch(args, with_scenario: bool) -> int:
     args.law = args.law or DEFAULT_LAW[args.rig]
     rig_cfg = load_rig(args.rig)
-    model = ensure_model(args.rig, say) if args.law == "ksom" and not args.model else (
-        Path(args.model) if args.model else None)
+    prestart.check_configs(args)       # a bad configuration stops here: nothing started, no run folder
+    try:
+        model = ensure_model(args.rig, say) if args.law == "ksom" and not args.model else (
+            Path(args.model) if args.model else None)
+    except RuntimeError as exc:         # ksom_train refused the configuration (its reason is above)
+        raise ConfigError(str(exc)) from None
+    prestart.check_controller(args, model)
     run_dir = new_run_dir(Path(args.runs_dir))
     say(f"run folder {run_dir}")
     procs = process_specs(args, run_dir, model)
