@@ -10,7 +10,7 @@ PYTHON ?= python3
 RIG ?= powercube7
 JOBS ?= $(shell nproc)
 
-.PHONY: setup build test test-python test-cpp run run-distributed up spy lcm-spy bench reproduce clean help
+.PHONY: setup build test test-python test-cpp run run-distributed up spy lcm-spy bench reproduce faults clean help
 
 help:
 	@echo "make run     set up, build, start the rig and run the default scenario"
@@ -21,6 +21,7 @@ help:
 	@echo "make spy     terminal monitor of the running rig; make lcm-spy: LCM's own spy (needs a display)"
 	@echo "make bench   every benchmark, repeated; rewrites bench/RESULTS.md (REPEATS=3)"
 	@echo "make reproduce  both papers' experiments; writes reproduction/REPORT.md"
+	@echo "make faults  the fault-injection suite (tests/faults); writes docs/FAULTS.md (ARGS=\"-k can\")"
 
 setup: $(VENV)/.setup-done
 	@tools/setup-system
@@ -75,6 +76,9 @@ bench: build
 
 reproduce: build
 	$(ISOLATE) $(VENV)/bin/rig reproduce $(ARGS)
+
+faults: build
+	$(ISOLATE) $(VENV)/bin/rig faults $(ARGS)
 
 clean:
 	rm -rf $(BUILD)

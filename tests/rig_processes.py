@@ -61,12 +61,13 @@ class Bus:
 
 
 @contextmanager
-def started(names, rig_name, tmp_path, bus: Bus, law=None, model=None):
-    """Start the named processes in order, each waited for on PROCESS_STATUS."""
+def started(names, rig_name, tmp_path, bus: Bus, law=None, model=None, lcm_url=None):
+    """Start the named processes in order, each waited for on PROCESS_STATUS
+    (on `lcm_url` when given: `bus` must listen there too)."""
     class Args:
         pass
     args = Args()
-    args.rig, args.law, args.lcm_url = rig_name, law or "ksom", None
+    args.rig, args.law, args.lcm_url = rig_name, law or "ksom", lcm_url
     specs = process_specs(args, tmp_path, model)
     procs: list[ManagedProcess] = []
     try:

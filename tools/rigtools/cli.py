@@ -1,5 +1,6 @@
 """`rig`: one command, one subcommand per tool. Each subcommand module exposes
-`add_arguments(parser)` and `run(args) -> int`."""
+`add_arguments(parser)` and `run(args) -> int`; one with `PASS_THROUGH = True`
+gets the arguments it does not know in `args.passed` (e.g. for pytest)."""
 from __future__ import annotations
 
 import argparse
@@ -21,6 +22,7 @@ SUBCOMMANDS = {
     "spy": ("rigtools.spy", "terminal monitor: rate, jitter, bandwidth, gaps and fields of every channel"),
     "replay": ("rigtools.replay", "publish a log (speed, channels, offsets, loop), or process-replay one process"),
     "reproduce": ("rigtools.reproduce", "both papers' experiments from a clean state; writes reproduction/REPORT.md"),
+    "faults": ("rigtools.faults", "run the fault-injection suite (tests/faults), write docs/FAULTS.md"),
 }
 
 
@@ -35,7 +37,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, passed = parser.parse_known_args(argv)
+    if passed and not getattr(importlib.import_module(args.module), "PASS_THROUGH", False):
+        parser.error(f"unrecognized arguments: {' '.join(passed)}")
+    args.passed = passed
     try:
         return importlib.import_module(args.module).run(args)
     except ConfigError as exc:
