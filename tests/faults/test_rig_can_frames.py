@@ -1,0 +1,191 @@
+"""Malformed CAN frames on the python-can bus of a running arm_bridge +
+sim_arm (powercube7): 100,000 frames of wrong DLC, unknown command, wrong
+echo, wrong module id and garbage ids, for the bridge (reply ids) and for
+the emulated modules (host ids), paced at a rate the bus could carry. Both
+must count every frame they read in its class (PROCESS_STATUS), nothing
+may crash or fault, and the arm must move on command afterwards."""
+from __future__ import annotations
+
+import math
+import os
+import random
+import struct
+import time
+from collections import Counter
+
+import rig
+from arm_bridge import codec as c
+from arm_bridge.canbus import bus_settings, open_bus
+from rigcommon.config import load_rig
+
+from .udp import drops
+
+N = int(os.environ.get("RIG_FAULTS_CAN_N", "100000"))
+RATE = 5000                       # frames/s injected (a 1 Mbit/s bus carries ~7400 8-byte frames/s)
+CAN_PORT = 43113                  # python-can udp_multicast's default port
+S = rig.joint_status_t
+CATEGORIES = ("wrong DLC", "unknown command", "wrong echo", "wrong module id", "garbage id")
+OURS = [j.module_id for j in load_rig("powercube7").joints]
+OTHERS = [m for m in range(c.MIN_MODULE, c.MAX_MODULE + 1) if m not in OURS]
+# Replies the bridge never asks for while running (no startup parameter either): wrong echoes.
+UNASKED = ([bytes([c.CMD_GET_PARAM, p]) for p in (0x3C, 0x4E, 0x4F, 0x50, 0x01)]          # + f32
+           + [bytes([c.CMD_GET_PARAM, p]) for p in (0x58, 0x26, 0x39)])                   # + u32
+
+
+def f32(rng) -> bytes:
+    return struct.pack("<f", rng.uniform(-3, 3))
+
+
+def reply_frames(rng, category: str) -> c.Frame:
+    """A frame on a reply id (0x0A1..0x0BF): for the bridge."""
+    mid = rng.choice(OURS)
+    if category == "wrong DLC":
+        echo, size = rng.choice([(b"\x0a\x27", 6), (b"\x0a\x41", 6), (b"\x0a\x4d", 6), (b"\x0a\x62", 8),
+                                 (b"\x0b\x11", 8), (b"\x0b\x0e", 8), (b"\x0b\x12", 8), (b"\x08\x45", 2)])
+        dlc = rng.choice([n for n in range(len(echo), 9) if n != size])
+        data = echo + rng.randbytes(dlc - len(echo))
+    elif category == "unknown command":
+        data = rng.choice([bytes([rng.choice([0x03, 0x05, 0x0C, 0x44, 0x55, 0xFF])]) + rng.randbytes(rng.randint(1, 7)),
+                           b"\x0a\x99" + rng.randbytes(4), b"\x0b\x33" + rng.randbytes(6)])
+    elif category == "wrong echo":
+        data = rng.choice([rng.choice(UNASKED[:5]) + f32(rng), rng.choice(UNASKED[5:]) + rng.randbytes(4),
+                           bytes([c.CMD_SET_PARAM, rng.choice(list(c.PARAMS))]),
+                           bytes([c.CMD_SET_MOTION, rng.choice([c.FRAMP, c.FSTEP, c.FVEL, c.FCUR]), 0x64]),
+                           bytes([c.CMD_SET_MOTION, c.FSTEP_EXT]) + f32(rng) + b"\x00\x00"])
+    else:  # wrong module id: a well-formed reply from a module that is not ours
+        mid = rng.choice(OTHERS)
+        data = bytes([c.CMD_GET_PARAM, c.P_STATE]) + struct.pack("<I", c.ST_HOME_OK)
+    return c.Frame(c.ID_ACK + mid, data)
+
+
+def host_frames(rng, category: str) -> c.Frame:
+    """A frame on a host→module id: for the emulated modules."""
+    mid = rng.choice(OURS)
+    if category == "wrong DLC":
+        return rng.choice([c.Frame(c.ID_GET + mid, bytes([c.CMD_GET_PARAM, c.P_STATE]) + rng.randbytes(rng.randint(1, 6))),
+                           c.Frame(c.ID_SET + mid, bytes([c.CMD_SET_MOTION, c.FVEL_EXT]) + rng.randbytes(rng.choice([0, 1, 2, 3, 5, 6]))),
+                           c.Frame(c.ID_ALL, bytes([c.CMD_WATCHDOG, 0]) + rng.randbytes(rng.randint(1, 6)))])
+    if category == "unknown command":
+        nan = struct.pack("<f", math.nan)
+        return rng.choice([c.Frame(c.ID_SET + mid, bytes([rng.choice([0x03, 0x05, 0x0C, 0x55])]) + rng.randbytes(3)),
+                           c.Frame(c.ID_GET + mid, b"\x0a\x99"), c.Frame(c.ID_ALL, b"\x44"),
+                           c.Frame(c.ID_SET + mid, bytes([c.CMD_SET_MOTION, c.FVEL_EXT]) + nan)])
+    # wrong module id: a well-formed request to a module that is not on the bus
+    return c.Frame(c.ID_GET + rng.choice(OTHERS), bytes([c.CMD_GET_PARAM, c.P_STATE]))
+
+
+def garbage(rng) -> c.Frame:
+    while True:
+        fid = rng.randrange(0x800)
+        if not (c.ID_ACK + 1 <= fid <= c.ID_ACK + 31 or c.ID_GET + 1 <= fid <= c.ID_GET + 31
+                or c.ID_SET + 1 <= fid <= c.ID_SET + 31 or fid == c.ID_ALL):
+            return c.Frame(fid, rng.randbytes(rng.randint(0, 8)))
+
+
+def bridge_class(f: c.Frame) -> str:
+    try:
+        reply = c.decode_reply(f)
+    except c.DecodeError as exc:
+        return f"can_decode_{type(exc).__name__}"
+    return "can_unknown_module" if reply.module_id not in OURS else "can_unsolicited"
+
+
+def sim_class(f: c.Frame) -> str:
+    if f.arbitration_id != c.ID_ALL and f.arbitration_id & 0x1F not in OURS:
+        return "can_foreign_module"
+    try:
+        c.decode_request(f)
+    except c.DecodeError as exc:
+        return f"can_malformed_{type(exc).__name__}"
+    raise AssertionError(f"{f.hex()} is a valid request: not a fault to inject")
+
+
+def frames(n: int, seed: int = 9):
+    """n frames, in turn of each category, and what bridge and sim must count."""
+    rng = random.Random(seed)
+    out, kinds, at_bridge, at_sim = [], Counter(), Counter(), Counter()
+    while len(out) < n:
+        category = CATEGORIES[len(out) % len(CATEGORIES)]
+        if category == "garbage id":
+            f = garbage(rng)
+            at_bridge["can_foreign_id"] += 1
+            at_sim["can_foreign_id"] += 1
+        elif category == "wrong echo" or rng.random() < 0.5:
+            f = reply_frames(rng, category)
+            at_bridge[bridge_class(f)] += 1
+        else:
+            f = host_frames(rng, category)
+            at_sim[sim_class(f)] += 1
+        out.append(f.to_message())
+        kinds[category] += 1
+    return out, kinds, at_bridge, at_sim
+
+
+def test_malformed_can_frames(arm_rig, fault_row):
+    mon = arm_rig.mon
+    bridge, sim = arm_rig.proc("arm_bridge"), arm_rig.proc("sim_arm")
+    msgs, kinds, want_bridge, want_sim = frames(N)
+    before = {p: mon.fresh_status(p) for p in ("arm_bridge", "sim_arm")}
+    base = {p: dict(zip(s.counter_name, s.counter_value)) for p, s in before.items()}
+    dropped_before = {p.name: drops(p.pid, CAN_PORT) for p in (bridge, sim)}
+    faults = []
+    mon.watchers.append(lambda ch, m: ch == "ARM_STATUS" and m.bridge_state == S.FAULT and faults.append(m.message))
+    where = bus_settings()
+    injector = open_bus("fault test", where["interface"], where["channel"])
+    t0 = time.monotonic()
+    try:
+        batch = max(1, RATE // 200)
+        for k in range(0, len(msgs), batch):
+            for m in msgs[k:k + batch]:
+                injector.send(m)
+            due = t0 + (k + batch) / RATE
+            while time.monotonic() < due:
+                mon.lc.handle_timeout(1)
+    finally:
+        injector.shutdown()
+    seconds = time.monotonic() - t0
+    mon.spin(0.5)
+    after = {p: mon.fresh_status(p, required=False) for p in ("arm_bridge", "sim_arm")}
+    alive = arm_rig.alive() and all(after[p] is not None and after[p].pid == before[p].pid for p in after)
+    got = {p: {k: v - base[p].get(k, 0) for k, v in zip(s.counter_name, s.counter_value)} if s else {}
+           for p, s in after.items()}
+    lost = {p.name: drops(p.pid, CAN_PORT) - dropped_before[p.name] if p.exit_code() is None else 0
+            for p in (bridge, sim)}
+    counted_bridge = {k: got["arm_bridge"].get(k, 0) for k in want_bridge}
+    counted_sim = {k: got["sim_arm"].get(k, 0) for k in want_sim}
+
+    # the arm still works: joint 1 at 0.3 rad/s for 1 s
+    mon.spin(0.1)
+    q0 = mon.latest["SIM_TRUTH"].position[0]
+    seq0 = 20_000_000
+    for i in range(50):
+        mon.publish("ARM_COMMAND", command(arm_rig.session, seq0 + i, [0.3] + [0.0] * 6))
+        mon.spin(0.02)
+    mon.spin(0.3)
+    moved = mon.latest["SIM_TRUTH"].position[0] - q0
+    state = mon.latest["ARM_STATUS"].bridge_state
+    ok = (alive and not faults and counted_bridge == dict(want_bridge) and counted_sim == dict(want_sim)
+          and moved > 0.2 and state in (S.OK, S.WATCHDOG))
+    fault_row("malformed CAN frames: arm_bridge + emulated modules",
+              f"{len(msgs)} frames at {RATE}/s on the CAN bus: " + ", ".join(f"{kinds[k]} {k}" for k in CATEGORIES),
+              "no crash, no fault; the bridge counts replies by class (malformed, unsolicited, unknown module, "
+              "foreign id), the modules requests (malformed, foreign module, foreign id); joint 1 moved on "
+              "command afterwards" if ok else f"faults {faults[:2]}, alive {alive}, moved {moved:.3f} rad",
+              f"bridge: {sum(want_bridge.values())} for it, {sum(counted_bridge.values())} counted "
+              f"({', '.join(f'{k[4:]} {v}' for k, v in sorted(counted_bridge.items()))}); modules: "
+              f"{sum(want_sim.values())} for them, {sum(counted_sim.values())} counted "
+              f"({', '.join(f'{k[4:]} {v}' for k, v in sorted(counted_sim.items()))}); lost in the kernel: "
+              f"{lost['arm_bridge']} + {lost['sim_arm']}; {len(faults)} faults, {0 if alive else 1} crashes; "
+              f"joint 1 then moved {moved:.2f} rad in 1 s; {seconds:.0f} s", ok)
+    assert alive
+    assert not faults, faults[:3]
+    assert counted_bridge == dict(want_bridge)
+    assert counted_sim == dict(want_sim)
+    assert moved > 0.2 and state in (S.OK, S.WATCHDOG)
+
+
+def command(session, seq, values):
+    m = rig.joint_command_t()
+    m.utime, m.seq, m.session, m.features_seq, m.mode = int(time.time() * 1e6), seq, session, -1, 1
+    m.value, m.n = list(values), len(values)
+    return m
