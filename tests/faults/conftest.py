@@ -89,8 +89,10 @@ class ArmRig:
         self.mon.spin(guard + 0.3)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def arm_rig(tmp_path_factory):
+    """Per test module: its CAN bus is the default udp_multicast group and port,
+    which a whole `rig run` of another module must have to itself."""
     from rig_processes import started, wait_accepting
 
     from .monitor import Monitor, url
