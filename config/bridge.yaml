@@ -17,7 +17,7 @@ powercube7:
   poll: [velocity, current]   # parameters polled round-robin (0x41, 0x4D)
   polls_per_cycle: 14         # 7 modules x 2 parameters: every value every cycle
   state_poll_period_s: 0.1    # full state word (0x27) of every module this often
-  watchdog_refresh_s: 0.02    # module watchdog broadcast period (module watchdog 0.06 s, config/sim.yaml)
+  watchdog_refresh_s: 0.01    # module watchdog broadcast period: 5 refreshes lost in a row before the 0.06 s watchdog (config/sim.yaml) trips
   startup_timeout_s: 0.1      # per startup request
   startup_retries: 3
   homing_timeout_s: 10.0
@@ -41,7 +41,7 @@ vertical2:
   poll: [velocity]            # current is the applied command; velocity polled one module per cycle
   polls_per_cycle: 1          # a 1 Mbit/s bus carries ~1.3 ms of frames per 2-module cycle otherwise
   state_poll_period_s: 0.1
-  watchdog_refresh_s: 0.02
+  watchdog_refresh_s: 0.01
   startup_timeout_s: 0.1
   startup_retries: 3
   homing_timeout_s: 10.0

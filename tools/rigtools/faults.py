@@ -99,6 +99,8 @@ def report(rows: list[dict], outcomes: dict[str, str], command: list[str], secon
         outcome = outcomes.get(row["test"], "not run")
         ok = row["passed"] and outcome == "passed"
         result = "pass" if ok else "fail" + ("" if not row["passed"] else f" (test {outcome})")
+        if outcome == "skipped" and not row["passed"]:
+            result = "blocked (see what the rig did)"   # a case that cannot run on this machine
         lines.append("| " + " | ".join(cell(row[k]) for k in ("case", "injected", "behaviour", "figure"))
                      + f" | {result} |")
     with_rows = {row["test"] for row in rows}

@@ -1,0 +1,46 @@
+"""kill -9 of each process in turn while the arm tracks the line: the arm
+comes to rest within 100 ms (the launcher halts the modules through the
+bridge; the module watchdog when the bridge itself dies), no joint limit is
+crossed, and the launcher names the dead process and stops the rest."""
+import os
+import signal
+import time
+
+import pytest
+
+from .rig_run import RigRun, limit_margin, speed_ratio, time_to_rest
+
+VICTIMS = ("controller", "vision_proc", "arm_bridge", "sim_arm", "logger")
+
+
+@pytest.mark.parametrize("victim", VICTIMS)
+def test_kill_9_during_motion(victim, tmp_path, fault_row):
+    run = RigRun(tmp_path, "--rig", "powercube7", "--law", "ibvs-global", "--task", "line")
+    run.wait_for("[line] scored")
+    time.sleep(1.5)
+    pid = run.pid_of(victim)
+    killed_at = time.time()
+    os.kill(pid, signal.SIGKILL)
+    code, out, err = run.finish()
+    t, q, qd = run.truth()
+    speed, rest_s = time_to_rest(t, qd, killed_at)
+    margin = limit_margin(q)
+    within = speed_ratio(qd) <= 1.0
+    reported = f"{victim} died (killed by SIGKILL)" in err
+    if victim == "sim_arm":   # the arm itself is gone: the bridge must have halted, not driven on
+        halted = "HALT sent to every module" in (run.run_dir / "arm_bridge.log").read_text()
+        ok = code != 0 and reported and halted and margin > 0 and within
+        figure = f"bridge halted: {halted}; launcher exit {code}"
+    else:
+        ok = code != 0 and reported and rest_s <= 0.1 and margin > 0 and within
+        figure = f"at rest {1e3 * rest_s:.0f} ms after the kill (speed then {speed:.3f} rad/s); " \
+                 f"limit margin {margin:.3f} rad; launcher exit {code}"
+    fault_row(f"kill -9 {victim} during motion", f"SIGKILL to {victim} while tracking the line (ibvs-global)",
+              "launcher names it, halts the arm through the bridge and stops the rest" if victim != "arm_bridge"
+              else "module watchdog stops the arm; launcher names it and stops the rest", figure, ok)
+    assert code != 0 and reported, err[-2000:]
+    assert margin > 0 and within
+    if victim == "sim_arm":
+        assert halted
+    else:
+        assert rest_s <= 0.1, (speed, rest_s)
