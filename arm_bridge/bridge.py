@@ -207,7 +207,9 @@ class Bridge:
             self.sent_kind, self.sent_values = "none", [0.0] * self.n
         if now >= self._next_refresh:
             frames.append(c.watchdog_refresh())
-            self._next_refresh = now + self.s.watchdog_refresh_s
+            # On a schedule, not `now + period`: cycle jitter would otherwise skip every other cycle.
+            self._next_refresh = max(self._next_refresh + self.s.watchdog_refresh_s,
+                                     now + 0.5 * self.s.watchdog_refresh_s)
         polls = self._next_polls(now, not driving)
         frames += [c.get_param(self.ids[k], pid) for k, pid in polls]
         replies = self.driver.exchange(frames, self.s.period * self.s.ack_wait_fraction)
@@ -303,6 +305,7 @@ class Bridge:
         self.hb.count("faults" if state == S.FAULT else "halts")
         self.command = None
         log.error("%s", message)
+        self.hb.publish()          # at once: the launcher ends a run on a FAULT
 
     def _reset_modules(self) -> None:
         t = self.s.startup_timeout_s

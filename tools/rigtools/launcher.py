@@ -247,6 +247,7 @@ def launch(args, with_scenario: bool) -> int:
         say("all processes running")
         if with_scenario:
             results = run_scenario(args, bus, rig_cfg)
+            bus.pump(50)           # a FAULT at the very end of the last task still fails the run
         else:
             say("rig is up; `make spy` to watch it, Ctrl-C to stop")
             bus.fail_on_fault = False   # `rig up`: the user may RESET_FAULT and go on
