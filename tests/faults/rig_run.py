@@ -51,7 +51,18 @@ class RigRun:
             if text in line:
                 return
         err = self.proc.stderr.read() if self.proc.poll() is not None else ""
+        self.abort()
         raise AssertionError(f"'{text}' never appeared:\n{''.join(self.lines[-30:])}\n{err[-3000:]}")
+
+    def abort(self) -> None:
+        """Stop the run and the recorder (a failed wait must not leave either running)."""
+        for p in (self.proc, self.recorder):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+                try:
+                    p.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    p.kill()
 
     def pid_of(self, name: str) -> int:
         return children(self.proc.pid)[name]
