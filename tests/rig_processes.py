@@ -16,6 +16,16 @@ from rigtools.procs import ManagedProcess
 READY_TIMEOUT_S = 60
 
 
+def spin(lc, seconds, until=None, step_ms=10) -> bool:
+    """Handle `lc` for `seconds`, or until `until()` holds (then True)."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        lc.handle_timeout(step_ms)
+        if until is not None and until():
+            return True
+    return until is None
+
+
 class Bus:
     """The test's LCM client: keeps the latest message per channel and every
     message of the channels asked for."""
@@ -39,12 +49,7 @@ class Bus:
             self.running[msg.name] = msg.pid
 
     def spin(self, seconds, until=None):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.lc.handle_timeout(10)
-            if until is not None and until():
-                return True
-        return until is None
+        return spin(self.lc, seconds, until, step_ms=10)
 
     def publish_target(self, xyz, task="test", phase="scored"):
         msg = rig.target_t()

@@ -267,14 +267,4 @@ int run(int argc, char** argv) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  try {
-    return run(argc, argv);
-  } catch (const UsageError& e) {
-    std::fprintf(stderr, "controller: %s\n", e.what());
-    return 2;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "controller: %s\n", e.what());
-    return 1;
-  }
-}
+int main(int argc, char** argv) { return ctrl::run_main("controller", run, argc, argv); }

@@ -27,6 +27,7 @@ from rigcommon.config import lcm_url
 # port stays free).
 def url(port: int) -> str:
     return f"udpm://239.255.76.67:{port}?ttl=0&recv_buf_size=2097152"
+from rig_processes import spin
 from rigcommon.lcm_decode import Undecodable, decode
 
 TYPES = {"ARM_STATUS": rig.joint_status_t, "VISION_FEATURES": rig.vision_features_t,
@@ -73,12 +74,7 @@ class Monitor:
             watch(ch, msg)
 
     def spin(self, seconds, until=None):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.lc.handle_timeout(5)
-            if until is not None and until():
-                return True
-        return until is None
+        return spin(self.lc, seconds, until, step_ms=5)
 
     def publish(self, channel: str, msg_or_bytes) -> None:
         data = msg_or_bytes if isinstance(msg_or_bytes, (bytes, bytearray)) else msg_or_bytes.encode()

@@ -1,6 +1,7 @@
 // Tiny command-line helpers shared by the controller tools.
 #pragma once
 
+#include <cstdio>
 #include <cstdlib>
 #include <stdexcept>
 #include <string>
@@ -48,6 +49,21 @@ inline long long parse_integer(const std::string& text, const std::string& what)
   const long long v = std::strtoll(text.c_str(), &end, 10);
   if (text.empty() || *end != '\0') throw UsageError(what + ": '" + text + "' is not an integer");
   return v;
+}
+
+// A tool's main(): run(argc, argv), with usage errors → exit 2 and any other
+// error → exit 1, each printed as "<program>: <what>".
+template <typename Run>
+int run_main(const char* program, Run run, int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const UsageError& e) {
+    std::fprintf(stderr, "%s: %s\n", program, e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "%s: %s\n", program, e.what());
+    return 1;
+  }
 }
 
 }  // namespace ctrl
