@@ -11,11 +11,14 @@ flood of messages cannot stall the control cycle.
 """
 from __future__ import annotations
 
+import gc
 import logging
+import math
 import secrets
 import select
 import threading
 import time
+from collections import deque
 
 import rig
 from rigcommon.config import channel
@@ -53,6 +56,10 @@ class Bridge:
             self.hb.counters[f"rejected_{reason}"] = 0
         self.hb.counters["request_undecodable"] = self.hb.counters["request_wrong_session"] = 0
         self.ch_status, self.ch_traffic = channel("status"), channel("can_traffic")
+        self.ch_age = channel("status_age")
+        self.hb.counters["stale_statuses"] = 0
+        self.hb.metrics["position_age_p99_ms"] = 0.0
+        self._ages: list[float] = []
         for name, handler in (("command", self._on_command), ("bridge_request", self._on_request)):
             lc.subscribe(channel(name), handler).set_queue_capacity(QUEUE_CAPACITY)
         # state
@@ -68,11 +75,16 @@ class Bridge:
         self.current = [0.0] * self.n
         self.words = [0] * self.n
         self.last_reply = [0.0] * self.n
-        self._prev_q: list[float] | None = None
+        # socket arrival time (epoch s) of the reply each published value came from
+        self.t_q = [math.nan] * self.n
+        self.t_qd = [math.nan] * self.n
+        self.t_state = [math.nan] * self.n
+        self._q_window = [deque() for _ in range(self.n)]   # (arrival, position) for the velocity estimate
+        self.cycle_late = 0.0
         self._polls = [(k, PARAM_FOR[p]) for p in settings.poll for k in range(self.n)]
         self._poll_next = 0
         self._next_state_poll = 0.0
-        self._next_refresh = 0.0
+        self._state_next = 0
         self._next_traffic = 0.0
         self._pending_reset = self._pending_halt = False
         self.status_seq = self.traffic_seq = 0
@@ -124,24 +136,37 @@ class Bridge:
     # ------------------------------------------------------------ start / stop
     def start(self) -> None:
         """Find, reset, home and check every module (raises driver.StartupError)."""
+        # Everything built so far lives to the end: out of the collector's way, so a
+        # full collection (~0.1 s over this heap) never stalls a cycle.
+        gc.collect()
+        gc.freeze()
         infos = self.driver.startup(self.joints, self.s, log=log.info)
         for info in infos:
             log.info("module %d (%s): firmware 0x%04X serial %d limits %s", info.module_id,
                      info.name, info.version, info.serial, info.limits)
-        now = self.clock()
-        self.last_reply = [now] * self.n
         self.words = [info.state for info in infos]
+        self.t_state = [time.time()] * self.n
         self._read_positions()
         self._discard_late()
+        # silence is counted from here: the start-up exchanges above wait up to
+        # startup_timeout_s for each lost frame, which is not a module going quiet
+        self.last_reply = [self.clock()] * self.n
         self.boundary.latch(self.q)
         self.state, self.message = S.OK, "holding: no command yet"
         self.hb.state = rig.process_status_t.RUNNING
 
     def _read_positions(self) -> None:
-        frames = [c.get_param(mid, c.P_POS_STATE_DIO) for mid in self.ids]
-        for k, reply in enumerate(self.driver.exchange(frames, self.s.startup_timeout_s)):
-            if reply is not None:
-                self.q[k] = reply.value.position
+        missing = list(range(self.n))
+        for _ in range(self.s.startup_retries):      # a lost frame is asked again, like every start-up request
+            frames = [c.get_param(self.ids[k], c.P_POS_STATE_DIO) for k in missing]
+            replies = self.driver.exchange(frames, self.s.startup_timeout_s)
+            for k, reply, arrived in zip(list(missing), replies, self.driver.arrival):
+                if reply is not None:
+                    self.q[k] = reply.value.position
+                    self.t_q[k] = self.t_qd[k] = arrived
+                    missing.remove(k)
+            if not missing:
+                break
 
     def stop(self) -> None:
         """Halt every module (each acknowledged if it can), then flush the mirror."""
@@ -158,10 +183,11 @@ class Bridge:
         period = self.s.period
         next_t = self.clock()
         while not stop.is_set():
-            self.cycle()
+            self.cycle_late = max(0.0, self.clock() - next_t)
+            self.cycle(deadline=next_t + self.s.ack_wait_fraction * period)
             next_t += period
             now = self.clock()
-            if now > next_t + period:
+            if now > next_t + period:      # a whole cycle behind: start afresh, no burst of cycles
                 self.overruns += 1
                 next_t = now
             while not stop.is_set():
@@ -181,9 +207,21 @@ class Bridge:
             if self.clock() >= end:
                 break
 
-    def cycle(self) -> None:
+    def cycle(self, deadline: float | None = None) -> None:
+        """One control cycle: news first (LCM, then every CAN reply that arrived
+        since the last exchange), then the modules' frames, the acks until
+        `deadline` (monotonic s; default: ack_wait_fraction of a cycle from now),
+        ARM_STATUS and its ages."""
         self._drain_lcm()
+        self.driver.drain()
+        self._take_replies(self.driver.take_late())
         now = self.clock()
+        if deadline is None:
+            deadline = now + self.s.ack_wait_fraction * self.s.period
+        if self.state not in (S.FAULT, S.HALTED):
+            # a bad state word that arrived late stops motion now (silence is judged
+            # after this cycle's exchange: a late cycle is not a silent module)
+            self._check_faults(now, [], silence=False)
         if self._pending_halt:
             self._pending_halt = False
             self._halt_all(S.HALTED, "halted by ARM_BRIDGE_REQUEST; send RESET_FAULT to resume")
@@ -193,7 +231,9 @@ class Bridge:
         frames: list[c.Frame] = []
         driving = self.state not in (S.FAULT, S.HALTED)
         if driving:
-            plan = self.boundary.plan(now, self.command, self.command_time, self.q, self.qd)
+            wall = time.time()
+            ages = [wall - min(tq, tv) for tq, tv in zip(self.t_q, self.t_qd)]
+            plan = self.boundary.plan(now, self.command, self.command_time, self.q, self.qd, ages)
             motion = MOTION_FOR[plan.kind]
             frames += [c.set_motion(mid, motion, v) for mid, v in zip(self.ids, plan.values)]
             self.applied = plan.applied
@@ -205,24 +245,22 @@ class Bridge:
         else:
             self.applied = [0.0] * self.n
             self.sent_kind, self.sent_values = "none", [0.0] * self.n
-        if now >= self._next_refresh:
-            frames.append(c.watchdog_refresh())
-            # On a schedule, not `now + period`: cycle jitter would otherwise skip every other cycle.
-            self._next_refresh = max(self._next_refresh + self.s.watchdog_refresh_s,
-                                     now + 0.5 * self.s.watchdog_refresh_s)
+        # The motion frames go first and alone, so their acks (the positions) come
+        # back after the fewest frames on the wire; then the watchdog refresh (every
+        # cycle: the cycle is at most half the module watchdog) and the polls.
         polls = self._next_polls(now, not driving)
-        frames += [c.get_param(self.ids[k], pid) for k, pid in polls]
-        replies = self.driver.exchange(frames, self.s.period * self.s.ack_wait_fraction)
+        after = [c.watchdog_refresh()] + [c.get_param(self.ids[k], pid) for k, pid in polls]
+        replies = []
+        for batch in (frames, after):
+            answers = self.driver.exchange(batch, max(0.0, deadline - self.clock())) if batch else []
+            replies += zip(answers, self.driver.arrival)
+        not_ok = self._take_replies(replies)
         now = self.clock()
-        # replies that missed the previous cycle's window still carry news (in order)
-        not_ok = self._take_replies(self.driver.take_late() + replies, now)
         if not_ok and driving:
-            # read the full state words now, so the fault message names the bits
+            # read the full state words within this cycle's window, so the fault message names the bits
             words = self.driver.exchange([c.get_param(self.ids[k], c.P_STATE) for k in not_ok],
-                                         self.s.period * self.s.ack_wait_fraction)
-            for k, r in zip(not_ok, words):
-                if r is not None:
-                    self.words[k] = r.value
+                                         max(0.0, deadline - self.clock()))
+            self._take_replies(list(zip(words, self.driver.arrival)))
         if driving:
             self._check_faults(now, not_ok)
         self._publish_status()
@@ -232,61 +270,73 @@ class Bridge:
         self._metrics(now)
 
     def _next_polls(self, now: float, all_states: bool) -> list[tuple[int, int]]:
+        if all_states:          # halted: every state word, and positions (no motion acks carry them)
+            return [(k, c.P_STATE) for k in range(self.n)] + [(k, c.P_POS_STATE_DIO) for k in range(self.n)]
         polls = []
-        if now >= self._next_state_poll or all_states:
-            polls += [(k, c.P_STATE) for k in range(self.n)]
-            self._next_state_poll = now + self.s.state_poll_period_s
+        if now >= self._next_state_poll:
+            # one module's full state word at a time, spread over the period: a cycle's
+            # frames (and so its acks' latency) stay the same from cycle to cycle
+            polls.append((self._state_next, c.P_STATE))
+            self._state_next = (self._state_next + 1) % self.n
+            self._next_state_poll = max(self._next_state_poll + self.s.state_poll_period_s / self.n,
+                                        now - self.s.period)
         for _ in range(min(self.s.polls_per_cycle, len(self._polls))):
             polls.append(self._polls[self._poll_next])
             self._poll_next = (self._poll_next + 1) % len(self._polls)
         return polls
 
-    def _take_replies(self, replies, now: float) -> list[int]:
+    def _take_replies(self, replies) -> list[int]:
+        """(reply or None, socket arrival time) in arrival order -> state; modules reporting NOT_OK."""
         index = {mid: k for k, mid in enumerate(self.ids)}
-        new_q = list(self.q)
-        got_q = [False] * self.n
-        polled_v = [False] * self.n
         not_ok = []
-        for reply in replies:
+        now = self.clock()
+        estimate_v = "velocity" not in self.s.poll
+        for reply, arrived in replies:
             if reply is None:
                 continue
             k = index.get(reply.module_id)
             if k is None:
                 continue
             self.last_reply[k] = now
+            position = None
             if isinstance(reply, c.MotionAck) and reply.position is not None:
-                new_q[k], got_q[k] = reply.position, True
+                position = reply.position
                 if reply.short_state & c.SS_NOT_OK and k not in not_ok:
                     not_ok.append(k)
             elif isinstance(reply, c.ParamValue):
                 if reply.param == c.P_STATE:
-                    self.words[k] = reply.value
+                    self.words[k], self.t_state[k] = reply.value, arrived
                 elif reply.param == c.P_VELOCITY:
-                    self.qd[k], polled_v[k] = reply.value, True
+                    self.qd[k], self.t_qd[k] = reply.value, arrived
                 elif reply.param == c.P_CURRENT:
                     self.current[k] = reply.value
-        dt = self.s.period
-        for k in range(self.n):
-            if got_q[k] and "velocity" not in self.s.poll and self._prev_q is not None:
-                a = self.s.velocity_filter
-                self.qd[k] += a * ((new_q[k] - self._prev_q[k]) / dt - self.qd[k])
-            if "current" not in self.s.poll:
-                self.current[k] = self.sent_values[k] if self.sent_kind == "current" else 0.0
-        self._prev_q = list(new_q)
-        self.q = new_q
+                elif reply.param == c.P_POS_STATE_DIO:
+                    position = reply.value.position
+            if position is not None:
+                if estimate_v:
+                    self._estimate_velocity(k, position, arrived)
+                self.q[k], self.t_q[k] = position, arrived
+        if "current" not in self.s.poll:
+            self.current = [v if self.sent_kind == "current" else 0.0 for v in self.sent_values]
         return not_ok
 
-    def _check_faults(self, now: float, not_ok: list[int]) -> None:
-        if not_ok:                # the polled words may be old: read the state of the modules at fault now
-            replies = self.driver.exchange([c.get_param(self.ids[k], c.P_STATE) for k in not_ok],
-                                           self.s.startup_timeout_s)
-            for k, reply in zip(not_ok, replies):
-                if isinstance(reply, c.ParamValue):
-                    self.words[k] = reply.value
+    def _estimate_velocity(self, k: int, position: float, arrived: float) -> None:
+        """q̇ as the position difference over the last velocity_window_s of acks, timed
+        by their socket arrival (not the nominal period: acks jitter by a fraction of it)."""
+        window = self._q_window[k]
+        window.append((arrived, position))
+        while len(window) > 2 and arrived - window[1][0] >= self.s.velocity_window_s:
+            window.popleft()
+        t0, q0 = window[0]
+        if arrived - t0 >= 0.5 * self.s.velocity_window_s:
+            self.qd[k] = (position - q0) / (arrived - t0)
+            self.t_qd[k] = arrived - 0.5 * (arrived - t0)    # the estimate is of the window's middle
+
+    def _check_faults(self, now: float, not_ok: list[int], silence: bool = True) -> None:
         problems = []
         for k, (mid, j) in enumerate(zip(self.ids, self.joints)):
             silent = now - self.last_reply[k]
-            if silent > self.s.module_timeout_s:
+            if silence and silent > self.s.module_timeout_s:
                 problems.append(f"module {mid} ({j.name}) not answering for {1e3 * silent:.0f} ms")
             elif self.words[k] & c.ST_FAULT_MASK or not self.words[k] & c.ST_HOME_OK:
                 problems.append(f"module {mid} ({j.name}) state {c.describe_state(self.words[k])}")
@@ -321,6 +371,7 @@ class Bridge:
                 self.driver.exchange([c.home(mid)], t)
         words = self.driver.exchange([c.get_param(mid, c.P_STATE) for mid in self.ids], t)
         self.words = [r.value if r is not None else 0 for r in words]
+        self.t_state = [time.time()] * self.n
         self._read_positions()
         self._discard_late()   # replies from before the reset describe the old state
         now = self.clock()
@@ -338,12 +389,35 @@ class Bridge:
         self.driver.take_late()
 
     # ------------------------------------------------------------ outputs
+    def _value_ages(self, wall: float) -> tuple[list[float], list[float], list[float]]:
+        return ([wall - t for t in self.t_q], [wall - t for t in self.t_qd], [wall - t for t in self.t_state])
+
+    def _stale(self, q_age: list[float], qd_age: list[float]) -> str:
+        """Why this status is STALE ("" when every value is fresh and the cycle on time)."""
+        bound = self.s.max_value_age_s
+        if self.cycle_late > bound:
+            return f"STALE: cycle {1e3 * self.cycle_late:.1f} ms late (bound {1e3 * bound:.0f} ms)"
+        for what, ages in (("position", q_age), ("velocity", qd_age)):
+            k = max(range(self.n), key=lambda i: ages[i] if math.isfinite(ages[i]) else math.inf)
+            if not ages[k] <= bound:
+                return (f"STALE: module {self.ids[k]} ({self.joints[k].name}) {what} "
+                        f"{1e3 * ages[k]:.1f} ms old (bound {1e3 * bound:.0f} ms)")
+        return ""
+
     def _publish_status(self) -> None:
+        wall = time.time()
+        q_age, qd_age, state_age = self._value_ages(wall)
+        state, message = self.state, self.message
+        if state in (S.OK, S.WATCHDOG):
+            stale = self._stale(q_age, qd_age)
+            if stale:
+                state, message = S.STALE, stale
+                self.hb.count("stale_statuses")
         m = S()
-        m.utime = int(time.time() * 1e6)
+        m.utime = int(wall * 1e6)
         m.seq = self.status_seq
         self.status_seq += 1
-        m.session, m.bridge_state, m.message, m.n = self.session, self.state, self.message, self.n
+        m.session, m.bridge_state, m.message, m.n = self.session, state, message, self.n
         m.position, m.velocity, m.current = list(self.q), list(self.qd), list(self.current)
         m.torque = [i * lim.torque_constant for i, lim in zip(self.current, self.limits)]
         m.module_state = [w & 0x7FFFFFFF for w in self.words]
@@ -355,6 +429,13 @@ class Bridge:
         m.last_command_utime = cmd.utime if cmd is not None else 0
         m.last_features_seq = cmd.features_seq if cmd is not None else -1
         self.lc.publish(self.ch_status, m.encode())
+        a = rig.joint_status_age_t()
+        a.utime, a.seq, a.n = m.utime, m.seq, self.n
+        us = lambda ages: [int(1e6 * x) if math.isfinite(x) else -1 for x in ages]
+        a.position_age_us, a.velocity_age_us, a.state_age_us = us(q_age), us(qd_age), us(state_age)
+        a.cycle_late_us, a.max_age_us = int(1e6 * self.cycle_late), int(1e6 * self.s.max_value_age_s)
+        self.lc.publish(self.ch_age, a.encode())
+        self._ages.append(max(q_age))
         self.hb.tx += 1
         self.gate.status_published(self.clock())
 
@@ -380,6 +461,10 @@ class Bridge:
         if now - self._rate_t >= 1.0:
             self.hb.metrics["cycle_hz"] = self._rate_n / (now - self._rate_t) if self._rate_t else 0.0
             self._rate_t, self._rate_n = now, 0
+            ages = sorted(x for x in self._ages if math.isfinite(x))
+            if ages:
+                self.hb.metrics["position_age_p99_ms"] = 1e3 * ages[min(len(ages) - 1, int(0.99 * len(ages)))]
+            self._ages = []
         d = self.driver
         self.hb.counters.update(can_sent=d.sent, can_received=d.received, can_timeouts=d.timeouts,
                                 can_stray=d.stray, can_late=d.late_replies, can_unsolicited=d.unsolicited,

@@ -15,6 +15,7 @@ A malformed frame never takes the place of the reply it pretends to be.
 """
 from __future__ import annotations
 
+import math
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -56,7 +57,8 @@ class PowerCubeDriver:
         self.received = 0
         self.timeouts = 0
         self.stray = 0                 # reply frames nobody was waiting for at the time
-        self.late: list[c.Reply] = []  # late replies, decoded, for the caller to use
+        self.late: list[tuple[c.Reply, float]] = []  # late replies and their arrival times, for the caller
+        self.arrival: list[float] = []  # socket arrival time (epoch s) of each reply of the last exchange
         self.late_replies = 0          # of the strays: answers to requests that had timed out
         self.unsolicited = 0           # well-formed replies to nothing asked (wrong echo, duplicate)
         self.unknown_module = 0        # replies from module ids that are not ours
@@ -102,6 +104,7 @@ class PowerCubeDriver:
             if req.module_id is not None:   # broadcasts have no reply
                 waiting.setdefault(self._key(req), []).append(k)
         replies: list[c.Reply | None] = [None] * len(frames)
+        self.arrival = [math.nan] * len(frames)
         for f in frames:
             self.send(f)
         end = self.clock() + timeout
@@ -124,6 +127,7 @@ class PowerCubeDriver:
             except c.DecodeError as exc:   # keep waiting for the real reply
                 self._decode_error(exc)
                 continue
+            self.arrival[k] = msg.timestamp
             waiting[key].pop(0)
             if not waiting[key]:
                 del waiting[key]
@@ -157,12 +161,12 @@ class PowerCubeDriver:
                 if not self._overdue[key]:
                     del self._overdue[key]
                 self.late_replies += 1
-                self.late.append(reply)
+                self.late.append((reply, msg.timestamp))
                 del self.late[:-64]
                 return
         self.unsolicited += 1
 
-    def take_late(self) -> list[c.Reply]:
+    def take_late(self) -> list[tuple[c.Reply, float]]:
         late, self.late = self.late, []
         return late
 

@@ -96,6 +96,8 @@ def main(argv=None) -> int:
     except (can.CanError, OSError, ValueError, ImportError) as exc:
         print(f"{PROG}: cannot open CAN bus {where}: {exc}", file=sys.stderr)
         return 4
+    from rigcommon.realtime import lock_memory
+    lock_memory()          # no page fault inside a cycle (when running SCHED_FIFO)
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

@@ -34,11 +34,12 @@ class Settings:
     limit_braking_gain: float = 5.0
     limit_deceleration_fraction: float = 0.5
     overspeed_fraction: float = 0.8   # current mode: no push along the motion above this share of max velocity
-    velocity_filter: float = 0.3
+    velocity_window_s: float = 0.005  # velocity from positions (no velocity poll): difference over this
     poll: tuple = ("velocity", "current")
     polls_per_cycle: int = 14
     state_poll_period_s: float = 0.1
-    watchdog_refresh_s: float = 0.03
+    module_watchdog_s: float = 0.06   # the modules' watchdog: a refresh every cycle, the cycle at most half of it
+    max_value_age_s: float = 0.015    # a published value older than this (or a cycle this late): STALE
     startup_timeout_s: float = 0.1
     startup_retries: int = 3
     homing_timeout_s: float = 10.0
@@ -67,8 +68,13 @@ class Settings:
             raise ConfigError(f"{where}: {exc}") from None
         if s.cycle_hz <= 0 or s.command_timeout_s <= 0 or s.module_timeout_s <= 0:
             raise ConfigError(f"{where}: cycle_hz and timeouts must be positive")
-        if s.watchdog_refresh_s >= 0.1:
-            raise ConfigError(f"{where}: watchdog_refresh_s must be well under the module's 0.1 s")
+        if s.period > 0.5 * s.module_watchdog_s:
+            raise ConfigError(f"{where}: the cycle ({1e3 * s.period:g} ms) refreshes the module watchdog: "
+                              f"it must be at most half of module_watchdog_s ({1e3 * s.module_watchdog_s:g} ms)")
+        if not 0 < s.ack_wait_fraction < 1:
+            raise ConfigError(f"{where}: ack_wait_fraction must be in (0, 1): the cycle needs time to publish")
+        if s.max_value_age_s < s.period:
+            raise ConfigError(f"{where}: max_value_age_s must be at least one cycle")
         return s
 
     @property
@@ -86,13 +92,14 @@ class JointLimits:
     max_acceleration: float
     max_current: float   # A
     torque_constant: float  # N·m/A
+    margin: float = 0.0  # rad between lo/hi and the Table 1 limits (the modules' soft limits)
 
     @classmethod
     def from_joint(cls, joint, settings: Settings) -> "JointLimits":
         margin = math.radians(settings.joint_limit_margin_deg)
         return cls(joint.name, joint.module_id, joint.min + margin, joint.max - margin,
                    joint.max_velocity * settings.velocity_scale, joint.max_acceleration,
-                   joint.max_current * settings.current_scale, joint.torque_constant)
+                   joint.max_current * settings.current_scale, joint.torque_constant, margin)
 
 
 @dataclass(frozen=True)
@@ -207,10 +214,16 @@ class SafetyBoundary:
       its limit (minus margin): |v| ≤ √(2·f·a·d') and ≤ d'/T, where f < 1
       leaves the module's own deceleration slack and d' = d − 2T·|q̇| takes off
       the distance travelled during the loop's latency (ack and cycle);
-    * current / torque (torque / k_t): clip to ±max_current; beyond the margin
-      an outward current is cut and outward motion braked (−gain·q̇); above
-      overspeed_fraction of max_velocity no current along the motion, above
-      max_velocity a braking current −gain·(q̇ − v_max);
+    * current / torque (torque / k_t): clip to ±max_current. Near a limit the
+      position is extrapolated over the data's age plus one cycle (the
+      reaction time), p = q + q̇·(age + T); when the stopping point at the
+      planned deceleration, p + q̇|q̇|/(2·f·a), lies beyond the margin, full
+      current against the motion; inside the margin a wall that pushes back,
+      −max_current·(p − hi)/margin − gain·q̇ at most (full current at the
+      module's soft limit), so gravity or a controller pushing outwards cannot
+      take the joint to BEYOND_SOFT; above overspeed_fraction of max_velocity
+      no current along the motion, above max_velocity a braking current
+      −gain·(q̇ − v_max);
     * position: the target clipped into the margin;
     * watchdog: no valid command for command_timeout_s → zero velocity
       (velocity mode), zero current (torque/current mode), hold (position).
@@ -224,7 +237,8 @@ class SafetyBoundary:
         self.hold = [min(max(x, lim.lo), lim.hi) if lim.lo < lim.hi else x
                      for x, lim in zip(q, self.limits)]
 
-    def plan(self, now: float, cmd, cmd_time: float | None, q, qd) -> Plan:
+    def plan(self, now: float, cmd, cmd_time: float | None, q, qd, ages=None) -> Plan:
+        """`ages`: how old each joint's q and q̇ are (s); None: fresh."""
         n = len(self.limits)
         if cmd is None:
             if self.hold is None:
@@ -249,7 +263,7 @@ class SafetyBoundary:
             return Plan("ramp", t, t, clamped=[a != b for a, b in zip(t, cmd.value)])
         currents = [x / lim.torque_constant if mode == "torque" else x
                     for x, lim in zip(cmd.value, self.limits)]
-        i = self._current(currents, q, qd)
+        i = self._current(currents, q, qd, ages or [0.0] * n)
         applied = [x * lim.torque_constant if mode == "torque" else x
                    for x, lim in zip(i, self.limits)]
         return Plan("current", i, applied, clamped=[a != b for a, b in zip(i, currents)])
@@ -271,15 +285,23 @@ class SafetyBoundary:
         decel = self.s.limit_deceleration_fraction * lim.max_acceleration
         return min(math.sqrt(2.0 * decel * distance), distance / self.s.period)
 
-    def _current(self, i: list[float], q, qd) -> list[float]:
+    def _current(self, i: list[float], q, qd, ages) -> list[float]:
         out = []
-        for x, pos, vel, lim in zip(i, q, qd, self.limits):
+        for x, pos, vel, age, lim in zip(i, q, qd, ages, self.limits):
             x = max(-lim.max_current, min(lim.max_current, x))
-            g = self.s.limit_braking_gain
-            if pos > lim.hi:
-                x = min(x, 0.0, -g * vel) if vel > 0 else min(x, 0.0)
-            elif pos < lim.lo:
-                x = max(x, 0.0, -g * vel) if vel < 0 else max(x, 0.0)
+            g, imax = self.s.limit_braking_gain, lim.max_current
+            p = pos + vel * (max(0.0, age) + self.s.period)
+            decel = self.s.limit_deceleration_fraction * lim.max_acceleration
+            stop = p + vel * abs(vel) / (2.0 * decel)
+            wall = imax / lim.margin if lim.margin > 0 else 0.0
+            if vel > 0 and stop > lim.hi:
+                x = -imax                      # brake now, or it will not stop inside the margin
+            elif vel < 0 and stop < lim.lo:
+                x = imax
+            if p > lim.hi:
+                x = min(x, -wall * (p - lim.hi) - g * vel)
+            elif p < lim.lo:
+                x = max(x, -wall * (p - lim.lo) - g * vel)
             # Table 1 velocity limits hold in current mode too: no current along
             # the motion near the limit, braking current beyond it.
             if abs(vel) > self.s.overspeed_fraction * lim.max_velocity and x * vel > 0:

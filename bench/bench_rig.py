@@ -14,6 +14,14 @@ Each rig runs one `rig run` task; the figures come from the logger's record:
   LCM hops, the part a real camera's driver would not add to.
 * real-time factor and frames per second: sim_arm's PROCESS_STATUS metrics.
 * 2-DOF loop: ARM_STATUS `utime` steps (the bridge stamps each cycle).
+* camera rates: image messages in the logger's record per second of the
+  scored windows (what a user gets; not the simulator's own fps counter,
+  which counted frames rendered, including those that reached no one);
+  value ages: ARM_STATUS_AGE, p99 of each status's oldest position; STALE
+  statuses and simulator lag events (SIM_LAG) from the log; tracking r.m.s.
+  from the run's results.json.
+
+`--busy` runs the same with one core kept busy by a Python loop (bench/busy_core.py).
 """
 from __future__ import annotations
 
@@ -34,11 +42,26 @@ from rigtools.messages import read_log
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
 
 
-def run_rig(runs: Path, *args: str) -> Path:
+def run_rig(runs: Path, *args: str) -> tuple[Path, list[dict]]:
     proc = subprocess.run([RIG, "run", "--runs-dir", str(runs), "--no-report", *args], capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(f"rig run {' '.join(args)} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
-    return next((runs / "latest").glob("*.lcmlog"))
+    return runs / "latest" / "rig.lcmlog", json.loads((runs / "latest" / "results.json").read_text())
+
+
+def timing_figures(results: list[dict]) -> dict:
+    """From the launcher's judgement of the log (tools/rigtools/timing.py), over every scored window."""
+    timing = [r["timing"] for r in results]
+    out = {f"camera_hz_min_{ch.lower()}": min(t["camera_hz"][ch] for t in timing) for ch in timing[0]["camera_hz"]}
+    ages = [t["position_age_p99_ms"] for t in timing if t["position_age_p99_ms"] is not None]
+    out.update({"position_age_ms_p99": max(ages) if ages else float("nan"),
+                "stale_statuses": float(sum(t["status_stale"] for t in timing)),
+                "sim_lag_events_scored": float(sum(t["sim_lag_events"] for t in timing)),
+                "invalid_windows": float(sum(not t["valid"] for t in timing))})
+    for r in results:
+        if r.get("rms_error_mm") is not None and r["task"] in ("line", "ellipse"):
+            out[f"{r['task']}_rms_mm"] = r["rms_error_mm"]
+    return out
 
 
 def pct(values, q) -> float:
@@ -90,24 +113,39 @@ def vertical2_figures(log: Path) -> dict:
             "loop_period_error_ms_p99": pct(err, 99), "loop_cycles": float(len(steps))}
 
 
+def measure(names, d: Path) -> dict:
+    result = {}
+    for name in names:
+        if name == "powercube7":
+            log, results = run_rig(d / name, "--rig", name, "--law", "ksom", "--feed-forward",
+                                   "--task", "line")
+            figures = powercube7_figures(log)
+        else:
+            log, results = run_rig(d / name, "--rig", name, "--law", "pd-rbf", "--task", "square-y",
+                                   "--duration", "8")
+            figures = vertical2_figures(log)
+        figures.update(timing_figures(results))
+        for k, v in figures.items():
+            print(f"  {name} {k}: {v:.3f}", flush=True)
+        result.update({f"{name}_{k}": v for k, v in figures.items()})
+    return result
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rig", action="append", choices=("powercube7", "vertical2"), help="default: both")
+    ap.add_argument("--busy", action="store_true", help="with one core kept busy (bench/busy_core.py)")
     args = ap.parse_args()
     require_isolated("bench_rig")
-    result = {}
+    names = args.rig or ("powercube7", "vertical2")
     with tempfile.TemporaryDirectory() as d:
-        for name in args.rig or ("powercube7", "vertical2"):
-            if name == "powercube7":
-                log = run_rig(Path(d) / name, "--rig", name, "--law", "ksom", "--task", "positioning")
-                figures = powercube7_figures(log)
-            else:
-                log = run_rig(Path(d) / name, "--rig", name, "--law", "pd-rbf", "--task", "square-y",
-                              "--duration", "8")
-                figures = vertical2_figures(log)
-            for k, v in figures.items():
-                print(f"  {name} {k}: {v:.3f}", flush=True)
-            result.update({f"{name}_{k}": v for k, v in figures.items()})
+        if args.busy:
+            sys.path.insert(0, str(Path(__file__).parent))
+            from busy_core import busy_core
+            with busy_core(seconds=900):
+                result = measure(names, Path(d))
+        else:
+            result = measure(names, Path(d))
     print("RESULT " + json.dumps(result))
     return 0
 

@@ -71,6 +71,34 @@ class Bench:
         self.runs.append(result)
 
 
+def rig_bench(condition: str, extra: list[str]) -> Bench:
+    """The whole rig, figures from its own log (bench/bench_rig.py); idle and loaded side by side."""
+    ms, hz, x = "ms", "Hz", "×"
+    sched = "Python loops on 2 shared cores (SCHED_FIFO, no PREEMPT_RT, no isolated core)"
+    return Bench(f"whole rig, {condition}: cameras, ages, latency (powercube7 ksom line) and the 2-DOF loop",
+                 [PY, "bench/bench_rig.py", *extra], [
+        Figure("powercube7_camera_hz_min_camera_left", "left camera, frames in the log per scored second", hz,
+               (">=", 29.0), "frames the render worker drops"),
+        Figure("powercube7_camera_hz_min_camera_right", "right camera, frames in the log per scored second", hz,
+               (">=", 29.0), "frames the render worker drops"),
+        Figure("powercube7_sim_lag_events_scored", "simulator lag events inside scored windows", "", ("<=", 0),
+               "the physics loop preempted for > 50 ms"),
+        Figure("powercube7_position_age_ms_p99", "ARM_STATUS position age p99 (7-DOF, 100 Hz)", ms, ("<=", 15.0),
+               "acks of 7 modules on a 1 Mbit/s bus model plus " + sched),
+        Figure("powercube7_stale_statuses", "ARM_STATUS flagged STALE in scored windows", ""),
+        Figure("powercube7_latency_publish_ms_p50", "camera frame published → ARM_COMMAND, median", ms, ("<=", 1.0)),
+        Figure("powercube7_latency_publish_ms_p99", "camera frame published → ARM_COMMAND, p99", ms, ("<=", 3.0), sched),
+        Figure("powercube7_latency_capture_ms_p99", "frame rendered (image utime) → ARM_COMMAND, p99", ms),
+        Figure("powercube7_line_rms_mm", "line r.m.s. (ksom, feed-forward)", "mm"),
+        Figure("powercube7_sim_rtf_min", "simulator real-time factor, worst heartbeat", x),
+        Figure("vertical2_camera_hz_min_camera", "2-DOF camera, frames in the log per scored second (50 configured)",
+               hz, (">=", 45.0), "frames the render worker drops"),
+        Figure("vertical2_position_age_ms_p99", "ARM_STATUS position age p99 (2-DOF, 1 kHz)", ms, ("<=", 3.0), sched),
+        Figure("vertical2_loop_hz", "2-DOF torque loop through bridge, CAN, simulator (1 kHz asked)", hz),
+        Figure("vertical2_loop_period_error_ms_p99", "2-DOF loop period error, p99", ms,
+               ("<=", 0.5 if not extra else 1.0), sched)])
+
+
 def benches(model: Path, scratch: Path) -> list[Bench]:
     ms, us, hz, x = "ms", "µs", "Hz", "×"
     return [
@@ -88,25 +116,8 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
         Bench("tracker per 320×240 stereo pair", [str(BUILD / "bench" / "bench_tracker"), "5000"], [
             Figure("pair_us_median", "tracker, median of 5000 pairs", us, ("<=", 300)),
             Figure("pair_us_p99", "tracker, p99 of 5000 pairs", us)]),
-        Bench("image → command across processes (powercube7) and the 2-DOF loop (vertical2)",
-              [PY, "bench/bench_rig.py"], [
-            Figure("powercube7_latency_publish_ms_p50", "camera frame published → ARM_COMMAND, median", ms, ("<=", 1.0),
-                   "two LCM hops of a 230 kB frame pair"),
-            Figure("powercube7_latency_publish_ms_p99", "camera frame published → ARM_COMMAND, p99", ms, ("<=", 3.0),
-                   "scheduling on 2 cores shared with the simulator's renderer and physics"),
-            Figure("powercube7_latency_capture_ms_p50", "frame rendered (image utime) → ARM_COMMAND, median", ms, None),
-            Figure("powercube7_latency_capture_ms_p99", "frame rendered (image utime) → ARM_COMMAND, p99", ms, None),
-            Figure("powercube7_sim_rtf_mean", "simulator real-time factor, full rig", x, (">=", 0.95),
-                   "pybullet rendering of two 320×240 cameras on the same 2 cores as every other process"),
-            Figure("powercube7_sim_rtf_min", "simulator real-time factor, worst heartbeat", x),
-            Figure("powercube7_fps_left", "left camera frames/s (30 configured)", hz, (">=", 29.0),
-                   "frames the render worker drops when it cannot finish them in time (CPU rendering on 2 shared cores)"),
-            Figure("powercube7_fps_right", "right camera frames/s (30 configured)", hz, (">=", 29.0),
-                   "frames the render worker drops when it cannot finish them in time (CPU rendering on 2 shared cores)"),
-            Figure("vertical2_loop_hz", "2-DOF torque loop through bridge, CAN, simulator (1 kHz asked)", hz),
-            Figure("vertical2_loop_period_error_ms_p50", "2-DOF loop period error, median", ms),
-            Figure("vertical2_loop_period_error_ms_p99", "2-DOF loop period error, p99", ms, ("<=", 0.5),
-                   "Python's scheduling jitter on a shared 2-core VM (no PREEMPT_RT, no core isolation)")]),
+        rig_bench("idle", []),
+        rig_bench("one core kept busy (bench/busy_core.py)", ["--busy"]),
         Bench("arm_bridge cycle against emulated modules (1 Mbit/s bus model)", [PY, "bench/bench_bridge.py", "--seconds", "5"], [
             Figure("powercube7_100hz_achieved_hz", "7 modules, velocity mode, 100 Hz asked", hz, (">=", 99)),
             Figure("powercube7_1000hz_achieved_hz", "7 modules, velocity mode, 1 kHz asked (bus ceiling ≈ 530–640 Hz)", hz),

@@ -13,11 +13,13 @@ powercube7:
   current_scale: 1.0          # fraction of max_current allowed
   limit_braking_gain: 5.0     # A per rad/s, current mode, moving outwards inside the margin
   limit_deceleration_fraction: 0.5  # plan limit stops at this part of max_acceleration
-  velocity_filter: 0.3        # low-pass weight of the position-difference velocity estimate
+  velocity_window_s: 0.02     # velocity from the acks' positions over this window (unused while polled)
   poll: [velocity, current]   # parameters polled round-robin (0x41, 0x4D)
   polls_per_cycle: 14         # 7 modules x 2 parameters: every value every cycle
-  state_poll_period_s: 0.1    # full state word (0x27) of every module this often
-  watchdog_refresh_s: 0.01    # module watchdog broadcast period: 5 refreshes lost in a row before the 0.06 s watchdog (config/sim.yaml) trips
+  state_poll_period_s: 0.1    # full state word (0x27) of every module this often (one module at a time)
+  module_watchdog_s: 0.06     # the modules' watchdog timeout (emulated: config/sim.yaml watchdog_timeout);
+                              # refreshed every cycle, so 5 cycles lost in a row before it trips
+  max_value_age_s: 0.015      # a published value older than this, or a cycle this late: ARM_STATUS STALE
   startup_timeout_s: 0.1      # per startup request
   startup_retries: 3
   homing_timeout_s: 10.0
@@ -25,9 +27,9 @@ powercube7:
   traffic_period_s: 0.0       # CAN_TRAFFIC: one batch per cycle
 vertical2:
   cycle_hz: 1000
-  # At 1 kHz the acks are not awaited for long: one that misses the window is
-  # used at the start of the next cycle (position one cycle old).
-  ack_wait_fraction: 0.3
+  # An ack that misses the window is read at the start of the next cycle
+  # (its age is published on ARM_STATUS_AGE).
+  ack_wait_fraction: 0.9      # acks awaited until 0.9 ms into the cycle (2 FCUR + 2 acks: ~0.5 ms of wire)
   module_timeout_s: 0.1
   command_timeout_s: 0.1
   staleness_s: 0.5
@@ -37,11 +39,15 @@ vertical2:
   current_scale: 1.0
   limit_braking_gain: 5.0
   limit_deceleration_fraction: 0.5
-  velocity_filter: 0.2
-  poll: [velocity]            # current is the applied command; velocity polled one module per cycle
-  polls_per_cycle: 1          # a 1 Mbit/s bus carries ~1.3 ms of frames per 2-module cycle otherwise
+  velocity_window_s: 0.004    # velocity from the acks' positions over 4 ms (its age: half of it)
+  # Velocity from the acks' positions and arrival times; current is the applied
+  # command. A cycle is then 2 FCUR + a watchdog refresh + 2 acks, ~0.6 ms on a
+  # 1 Mbit/s bus; polling velocity too made it ~0.8 ms and half the acks late.
+  poll: []
+  polls_per_cycle: 0
   state_poll_period_s: 0.1
-  watchdog_refresh_s: 0.01
+  module_watchdog_s: 0.06
+  max_value_age_s: 0.003      # 3 cycles
   startup_timeout_s: 0.1
   startup_retries: 3
   homing_timeout_s: 10.0

@@ -19,6 +19,8 @@ powercube7:
   spot_supersample: 4         # LED windows rendered at this factor (anti-aliasing)
   backdrop: [20, 20, 20]      # colour behind the scene (a dark lab curtain), RGB
   render_process: true        # render in a child process (keeps the CAN replies prompt)
+  renderer: flat              # flat: OpenCV from the URDF's shapes, ~1 ms an image;
+                              # tinyrenderer: pybullet's CPU renderer, 4-30 ms (any mesh)
   sensor:                     # optional image effects, all off by default
     noise_sigma: 0.0          # Gaussian noise, grey levels
     blur_sigma: 0.0           # Gaussian blur, px
@@ -41,6 +43,7 @@ vertical2:
   spot_supersample: 4
   backdrop: [20, 20, 20]
   render_process: true
+  renderer: flat
   sensor:
     noise_sigma: 0.0
     blur_sigma: 0.0

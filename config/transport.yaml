@@ -11,8 +11,10 @@ channels:
   features: VISION_FEATURES
   command: ARM_COMMAND
   status: ARM_STATUS
+  status_age: ARM_STATUS_AGE
   target: TARGET
   truth: SIM_TRUTH
+  sim_lag: SIM_LAG
   controller_status: CONTROLLER_STATUS
   process_status: PROCESS_STATUS
   can_traffic: CAN_TRAFFIC

@@ -14,6 +14,9 @@ import numpy as np
 import rig as rigtypes
 
 from .camera_render import CameraRenderer
+from .flat_render import FlatRenderer
+
+RENDERERS = ("flat", "tinyrenderer")
 
 
 @dataclass
@@ -26,14 +29,21 @@ class Snapshot:
     led_visible: bool
 
 
+def make_renderer(settings, client, camera, seed: int = 0):
+    """The configured renderer: `flat` (OpenCV from the visual shapes, ~1 ms an
+    image) or `tinyrenderer` (pybullet's CPU renderer, 4-30 ms; any mesh)."""
+    if settings.renderer == "flat":
+        return FlatRenderer(client, camera, backdrop=settings.backdrop, effects=settings.sensor, seed=seed)
+    return CameraRenderer(client, camera, spot_supersample=settings.spot_supersample,
+                          backdrop=settings.backdrop, effects=settings.sensor, seed=seed)
+
+
 class CameraSet:
     def __init__(self, rig, world, settings):
         self.rig, self.world = rig, world
         self.target_color = [float(c) for c in rig.leds.get("target", {}).get("color", [0, 200, 0])]
         self.target_radius = float(rig.leds.get("target", {}).get("radius", 0.012))
-        self.renderers = [CameraRenderer(world.client, cam, spot_supersample=settings.spot_supersample,
-                                         backdrop=settings.backdrop,
-                                         effects=settings.sensor, seed=settings.seed + i)
+        self.renderers = [make_renderer(settings, world.client, cam, seed=settings.seed + i)
                           for i, cam in enumerate(rig.cameras)]
         self.image_seq = [0] * len(rig.cameras)
         self.render_seconds = [0.0] * len(rig.cameras)

@@ -11,6 +11,7 @@ on the CAN bus by sim_arm.module_bus.ModuleBus in its own thread.
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import select
 import signal
@@ -81,6 +82,7 @@ def main(argv=None) -> int:
     from rigcommon.heartbeat import Heartbeat
     from rigcommon.lcm_decode import Undecodable, decode
     from rigcommon.netns import require_isolated
+    from rigcommon.realtime import lock_memory
 
     from .module_bus import ModuleBus
     from .simulator import Simulator
@@ -102,6 +104,7 @@ def main(argv=None) -> int:
     # The CAN thread must get the GIL within a fraction of a millisecond
     # while the physics loop runs (default switch interval: 5 ms).
     sys.setswitchinterval(0.0005)
+    lock_memory()
     stop = Stop()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
@@ -183,7 +186,18 @@ def main(argv=None) -> int:
         hb.message = mbus.last_error
         hb.publish()
 
+    lag_channel = config.channel("sim_lag")
+
+    def publish_lag() -> None:
+        m = rigtypes.sim_lag_t()
+        m.utime, m.seq, m.sim_time = int(time.time() * 1e6), sim.pacer.overruns - 1, sim.sim_time
+        m.lag_s, m.overruns = sim.pacer.last_overrun_lag, sim.pacer.overruns
+        lc.publish(lag_channel, m.encode())
+        hb.tx += 1
+
     lc_fd = lc.fileno()
+    gc.collect()
+    gc.freeze()        # the world, models and modules live to the end: no full collection scans them
     mbus.start()
     start = time.monotonic()
     sim.pacer.start(start)
@@ -195,7 +209,10 @@ def main(argv=None) -> int:
             wall = time.monotonic()
             if args.duration is not None and wall - start >= args.duration:
                 break
+            overruns = sim.pacer.overruns
             n = sim.pacer.steps_due(wall)
+            if sim.pacer.overruns != overruns:
+                publish_lag()
             if n:
                 sim.step(n)
             due = sim.due_cameras()

@@ -36,6 +36,7 @@ import can
 
 from arm_bridge import codec as c
 from arm_bridge.canbus import frame_bits
+from rigcommon.realtime import raise_this_thread
 
 
 def is_host_frame(arbitration_id: int) -> bool:
@@ -70,6 +71,7 @@ class ModuleBus:
         self.bus_busy_until = 0.0    # bandwidth model
         self.bus_time = 0.0          # seconds of modelled bus occupancy
         self._due: list = []         # heap of (send time, n, can.Message)
+        self._last_sent = -1.0       # when the last queued reply went out (bandwidth model)
         self._n = itertools.count()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -84,7 +86,7 @@ class ModuleBus:
             now = self.clock()
             wait = end - now
             if self._due:
-                wait = min(wait, self._due[0][0] - now)
+                wait = min(wait, self._next_send() - now)
             msg = self.bus.recv(timeout=max(0.0, wait))
             if msg is not None and self.frame_loss and self._loss_rng.random() < self.frame_loss:
                 self.lost += 1
@@ -151,10 +153,17 @@ class ModuleBus:
         self.bus_time += duration
         return self.bus_busy_until
 
+    def _next_send(self) -> float:
+        """When the next queued reply may go: when it is due, and never closer to
+        the previous one than its own wire time (a late wake-up must not send a
+        burst that no real bus could carry)."""
+        msg = self._due[0][2]
+        return max(self._due[0][0], self._last_sent + frame_bits(msg.dlc) / self.bitrate)
+
     def _send_due(self) -> None:
-        now = self.clock()
-        while self._due and self._due[0][0] <= now:
+        while self._due and self._next_send() <= self.clock():
             self._send(heapq.heappop(self._due)[2])
+            self._last_sent = self.clock()
 
     def _send(self, msg: can.Message) -> None:
         try:
@@ -177,6 +186,7 @@ class ModuleBus:
         self._thread.start()
 
     def _run(self) -> None:
+        raise_this_thread(1)      # the modules' CAN service preempts the physics thread (no-op unless FIFO)
         while not self._stop.is_set():
             try:
                 self.poll(0.005)             # the modules' watchdogs judge silence at this resolution

@@ -21,6 +21,7 @@ class Pacer:
     sim_time: float = 0.0
     steps: int = 0
     overruns: int = 0
+    last_overrun_lag: float = 0.0   # s behind the wall clock at the last overrun
     _window: list = field(default_factory=lambda: [None, 0.0])  # [wall, sim] at window start
 
     def start(self, wall: float) -> None:
@@ -39,6 +40,7 @@ class Pacer:
         lag = self.lag(wall)
         if lag > self.max_lag:
             self.overruns += 1
+            self.last_overrun_lag = lag
             self.base = wall - self.sim_time - self.time_step
             lag = self.time_step
         if lag < self.time_step:

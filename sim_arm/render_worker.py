@@ -20,6 +20,9 @@ def _worker(rig_path: str, settings, url: str, conn) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent stops us through the pipe
     import lcm
 
+    from rigcommon.realtime import become
+    become("sim_arm_render")    # spawned from a SCHED_FIFO simulator: rendering runs below every loop
+
     from rigcommon.config import load_rig
 
     from .cameras import CameraSet

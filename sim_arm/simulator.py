@@ -46,6 +46,7 @@ class SimSettings:
     spot_supersample: int = 4
     backdrop: list = field(default_factory=lambda: [20, 20, 20])
     render_process: bool = True
+    renderer: str = "flat"
     sensor: SensorEffects = field(default_factory=SensorEffects)
     seed: int = 0
 
@@ -56,6 +57,8 @@ class SimSettings:
         kw["sensor"] = SensorEffects.from_config(cfg.get("sensor"))
         try:
             out = cls(**kw)
+            if out.renderer not in ("flat", "tinyrenderer"):
+                raise ValueError(f"renderer must be flat or tinyrenderer, not {out.renderer!r}")
             for name in ("time_step", "max_lag", "hold_torque", "watchdog_timeout"):
                 value = float(getattr(out, name))
                 if not value > 0:

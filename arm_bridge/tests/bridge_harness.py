@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import os
 import sys
 import threading
 import time
@@ -18,6 +19,7 @@ from arm_bridge import codec as c
 from arm_bridge.bridge import Bridge
 from arm_bridge.canbus import enlarge_receive_buffer
 from arm_bridge.safety import Settings
+from rigcommon import realtime
 from rigcommon.config import channel, load_rig, process_config
 from sim_arm.module_bus import ModuleBus
 from sim_arm.powercube_module import EmulatedModule
@@ -80,6 +82,11 @@ class Harness:
         self.mbus = ModuleBus(self.server, self.modules)
         self.joints = Joints(self.mbus, start)
         base = Settings.from_config(process_config("bridge", rig_name))
+        # Bridge, modules, joints and the test share one interpreter here, so
+        # values are often several ms old (the GIL, not the bus): STALE from
+        # the rig's 3 ms bound would hide what these tests look at. The bound
+        # itself is tested with its own setting (test_stale_values_are_flagged).
+        overrides.setdefault("max_value_age_s", 0.1)
         self.settings = dataclasses.replace(base, **overrides)
         self.lc_bridge = lcm.LCM(self.url)
         self.lc = lcm.LCM(self.url)
@@ -88,12 +95,24 @@ class Harness:
         self.lc.subscribe(channel("status"), lambda _c, d: self.statuses.append(rig.joint_status_t.decode(d)))
         self.lc.subscribe(channel("process_status"),
                           lambda _c, d: self.process.append(rig.process_status_t.decode(d)))
+        self.ages: list = []
+        self.lc.subscribe(channel("status_age"), lambda _c, d: self.ages.append(rig.joint_status_age_t.decode(d)))
         self.traffic: list = []
         self.lc.subscribe(channel("can_traffic"), lambda _c, d: self.traffic.append(rig.can_frame_t.decode(d)))
         self.bridge = Bridge(self.rig, self.settings, self.lc_bridge, self.bus)
         self.stop_event = threading.Event()
-        self.thread = threading.Thread(target=self.bridge.run, args=(self.stop_event,), daemon=True)
+        self.thread = threading.Thread(target=self._run_bridge, daemon=True)
         self.seq = 0
+
+    def _run_bridge(self):
+        # As in the rig (config/realtime.yaml): the bridge's cycle runs SCHED_FIFO where allowed,
+        # so that the test process's other threads cannot hold it up
+        prio = realtime.priority_of("arm_bridge")
+        try:
+            os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO, os.sched_param(prio))
+        except OSError:
+            pass
+        self.bridge.run(self.stop_event)
 
     def __enter__(self):
         self.mbus.start()

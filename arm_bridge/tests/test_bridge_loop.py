@@ -163,6 +163,28 @@ def test_module_not_answering_faults():
         assert "module 2 (joint2) not answering" in s.message
 
 
+def test_stale_values_are_flagged_before_the_module_fault():
+    """A module that stops answering: its position ages on ARM_STATUS_AGE,
+    ARM_STATUS turns STALE once the age passes max_value_age_s (never OK over
+    old data), and FAULT follows at module_timeout_s."""
+    with Harness("powercube7", module_timeout_s=0.3, max_value_age_s=0.03) as h:
+        h.past_guard()
+        h.stream([0.0] * 7, 0.2)
+        with h.mbus.lock:
+            del h.mbus.modules[3]
+        s = h.wait_status(lambda s: "module 3" in s.message, timeout=1.0)
+        assert s.bridge_state == S.STALE and "module 3 (joint3) position" in s.message, s.message
+        h.spin(0.05)                   # its ages follow it on ARM_STATUS_AGE
+        age = next(a for a in reversed(h.ages) if a.seq == s.seq)
+        assert age.position_age_us[2] > 30_000 and age.max_age_us == 30_000
+        assert max(age.position_age_us[k] for k in range(7) if k != 2) < 30_000
+        h.wait_status(lambda s: s.bridge_state == S.FAULT, timeout=1.0)
+        # every status between the last fresh one and the FAULT said STALE
+        last_ok = max(k for k, m in enumerate(h.statuses) if m.bridge_state == S.OK)
+        first_fault = next(k for k, m in enumerate(h.statuses) if m.bridge_state == S.FAULT)
+        assert all(m.bridge_state == S.STALE for m in h.statuses[last_ok + 1:first_fault])
+
+
 def test_velocity_decelerates_before_joint_limit():
     rig_cfg = load_rig("powercube7")
     start = [0.0] * 7

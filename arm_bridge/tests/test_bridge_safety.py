@@ -34,11 +34,17 @@ def open_gate(n=2):
 def test_settings_from_both_rig_sections():
     for name in ("powercube7", "vertical2"):
         s = Settings.from_config(process_config("bridge", name))
-        assert s.command_timeout_s == 0.1 and s.watchdog_refresh_s < 0.1
+        assert s.command_timeout_s == 0.1 and s.period <= 0.5 * s.module_watchdog_s
     with pytest.raises(ConfigError, match="unknown keys"):
         Settings.from_config({"cycle_hz": 10, "typo": 1})
-    with pytest.raises(ConfigError, match="well under"):
-        Settings.from_config({"watchdog_refresh_s": 0.2})
+    # the cycle refreshes the module watchdog: at most half of it
+    with pytest.raises(ConfigError, match="at most half of module_watchdog_s"):
+        Settings.from_config({"cycle_hz": 20, "module_watchdog_s": 0.06})
+    Settings.from_config({"cycle_hz": 34, "module_watchdog_s": 0.06, "max_value_age_s": 0.05})
+    with pytest.raises(ConfigError, match="ack_wait_fraction"):
+        Settings.from_config({"ack_wait_fraction": 1.0})
+    with pytest.raises(ConfigError, match="max_value_age_s"):
+        Settings.from_config({"cycle_hz": 100, "max_value_age_s": 0.005})
 
 
 def test_valid_command_accepted():
@@ -142,9 +148,34 @@ def test_current_clamped_torque_converted_and_braked_beyond_margin():
     p = b.plan(0.0, cmd([1.0, 9.0], mode=T), 0.0, [0, 0], [0, 0])
     assert p.kind == "current" and p.values == [2.0, 4.0] and p.applied == [1.0, 2.0]
     p = b.plan(0.0, cmd([1.0, 1.0], mode=CUR), 0.0, [1.1, 1.1], [0.0, 0.4])
-    assert p.values == [0.0, pytest.approx(-5.0 * 0.4)]
+    assert p.values == [0.0, -4.0]          # at rest: no outward push; moving out: full braking
     p = b.plan(0.0, cmd([-1.0, 1.0], mode=CUR), 0.0, [-1.1, 0.0], [0.0, 0.0])
     assert p.values == [0.0, 1.0]
+
+
+def test_current_mode_brakes_before_the_margin_from_extrapolated_data():
+    """Stopping point p + q̇|q̇|/(2·f·a) with p = q + q̇·(age + T): full current
+    against the motion once it lies beyond the margin, earlier for older data."""
+    b = SafetyBoundary(limits(margin=0.1), settings())      # decel f·a = 0.5 · 8 = 4 rad/s²
+    # 1.5 rad/s towards hi = 1 stops 1.5²/8 = 0.28 rad later (+ 0.015 in one cycle): brake beyond q = 0.705
+    p = b.plan(0.0, cmd([1.0, 1.0], mode=CUR), 0.0, [0.6, 0.72], [1.5, 1.5])
+    assert p.values == [1.0, -4.0]
+    # at q = 0.67 fresh data need no braking yet; 30 ms old data are 0.045 rad behind: brake
+    p = b.plan(0.0, cmd([1.0, 1.0], mode=CUR), 0.0, [0.67, 0.67], [1.5, 1.5], ages=[0.0, 0.03])
+    assert p.values == [1.0, -4.0]
+    # moving away from a limit is never braked
+    p = b.plan(0.0, cmd([-1.0, 1.0], mode=CUR), 0.0, [0.9, -0.9], [-1.5, 1.5])
+    assert p.values == [-1.0, 1.0]
+
+
+def test_current_mode_wall_inside_the_margin_holds_against_a_push():
+    """Inside the margin the bridge pushes back, up to full current at the
+    module's soft limit, so an outward command (or gravity) cannot reach it."""
+    b = SafetyBoundary(limits(margin=0.1), settings())
+    p = b.plan(0.0, cmd([4.0, -4.0], mode=CUR), 0.0, [1.05, -1.05], [0.0, 0.0])
+    assert p.values == [pytest.approx(-2.0), pytest.approx(2.0)]       # half way: half the current
+    p = b.plan(0.0, cmd([4.0, 4.0], mode=CUR), 0.0, [1.099, 0.0], [0.0, 0.0])
+    assert p.values[0] == pytest.approx(-4.0 * 0.99, rel=1e-6) and p.values[1] == 4.0
 
 
 def test_current_mode_keeps_the_velocity_limit():

@@ -1,6 +1,7 @@
 """Loading the rig description in config/ (YAML), with errors that name the file."""
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass, field
@@ -72,7 +73,19 @@ def config_hash(rig: str | os.PathLike) -> str:
 
 
 def transport() -> dict[str, Any]:
-    return load_yaml(config_dir() / "transport.yaml")
+    path = config_dir() / "transport.yaml"
+    try:
+        stamp = path.stat().st_mtime_ns
+    except OSError:
+        stamp = None
+    return _transport(str(path), stamp)
+
+
+@functools.lru_cache(maxsize=8)
+def _transport(path: str, _stamp) -> dict[str, Any]:
+    """Parsed once per file version: channel() runs in message handlers, and
+    PyYAML takes ~10 ms a parse (it was a third of a core in the launcher)."""
+    return load_yaml(path)
 
 
 def lcm_url(override: str | None = None) -> str:

@@ -169,12 +169,20 @@ def test_bandwidth_model_spaces_replies_as_the_wire_would():
         assert due[0] == pytest.approx(100.0 + t_req + t_ack)
         assert [b - a for a, b in zip(due, due[1:])] == pytest.approx([t_req + t_ack] * 6)
         assert mbus.bus_time == pytest.approx(7 * (t_req + t_ack))
-        clock[0] = due[3]
-        mbus.poll(0.0)
-        assert mbus.tx == 4
-        clock[0] = due[-1]
-        mbus.poll(0.0)
-        assert mbus.tx == 7
+        for k in range(2):            # on time: each reply when its wire time ends
+            clock[0] = due[k]
+            mbus.poll(0.0)
+            assert mbus.tx == k + 1
+        # woken late, past five due times: one reply goes at once and each next one
+        # an ack's wire time later, never as a burst that no bus could carry
+        clock[0] = due[-1] + 0.5 * t_ack
+        for sent in range(3, 8):
+            mbus.poll(0.0)
+            assert mbus.tx == sent
+            clock[0] += 0.6 * t_ack
+            mbus.poll(0.0)
+            assert mbus.tx == sent      # 0.6 of a frame later: the wire is still busy
+            clock[0] += 0.4 * t_ack
         got = 0
         while got < 7:
             msg = client.recv(timeout=1.0)

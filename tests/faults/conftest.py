@@ -47,6 +47,22 @@ def pytest_runtest_logreport(report):
             f.write(json.dumps({"test": report.nodeid, "when": report.when, "outcome": report.outcome}) + "\n")
 
 
+@pytest.fixture
+def rig_run(tmp_path):
+    """rig_run(*args) -> RigRun; every run and its recorder are stopped at teardown,
+    whether the test passed or failed (a recorder left running publishes into
+    every later test)."""
+    from .rig_run import RigRun
+    runs = []
+
+    def start(*args):
+        runs.append(RigRun(tmp_path, *args))
+        return runs[-1]
+    yield start
+    for run in runs:
+        run.abort()
+
+
 # ---------------------------------------------------------------- the arm under test
 ARM_RIG_PORT = 7681
 

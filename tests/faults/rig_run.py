@@ -65,7 +65,13 @@ class RigRun:
                     p.kill()
 
     def pid_of(self, name: str) -> int:
-        return children(self.proc.pid)[name]
+        found = children(self.proc.pid)
+        if name not in found:      # the run ended early (a FAULT, a crash): say how
+            self.abort()
+            out, err = self.proc.communicate()
+            raise AssertionError(f"{name} is not running (running: {sorted(found)}):\n"
+                                 f"{''.join(self.lines[-20:])}{out[-2000:]}\n{err[-3000:]}")
+        return found[name]
 
     def finish(self, timeout: float = 120) -> tuple[int, str, str]:
         out, err = self.proc.communicate(timeout=timeout)
@@ -106,3 +112,23 @@ def speed_ratio(qd: np.ndarray, rig_name: str = "powercube7") -> float:
     """Largest |q̇| / Table 1 limit over the record."""
     vmax = np.array([j.max_velocity for j in load_rig(rig_name).joints])
     return float(np.max(np.abs(qd) / vmax)) if qd.size else float("nan")
+
+
+def motion_frames_after(can_log: Path, since: float) -> tuple[list[float], list[float]]:
+    """Epoch times of the bridge's motion commands and of its HALT frames after `since`, from can.log."""
+    import can
+
+    from arm_bridge import codec as c
+    motions, halts = [], []
+    for msg in can.LogReader(str(can_log)):
+        if msg.timestamp <= since or msg.is_rx:
+            continue
+        try:
+            req = c.decode_request(msg)
+        except c.DecodeError:
+            continue
+        if isinstance(req, c.SetMotion):
+            motions.append(msg.timestamp)
+        elif isinstance(req, c.Command) and req.command == c.CMD_HALT:
+            halts.append(msg.timestamp)
+    return motions, halts

@@ -12,7 +12,7 @@ import numpy as np
 import rig
 from rigtools.messages import read_log
 
-from .rig_run import RigRun, limit_margin, speed_ratio
+from .rig_run import limit_margin, speed_ratio
 
 
 def last_status(log, name):
@@ -24,9 +24,9 @@ def last_status(log, name):
     return dict(zip(latest.counter_name, latest.counter_value)) if latest else {}
 
 
-def test_five_percent_can_frame_loss(tmp_path, fault_row):
+def test_five_percent_can_frame_loss(tmp_path, fault_row, rig_run):
     out = tmp_path / "results.json"
-    run = RigRun(tmp_path, "--rig", "powercube7", "--law", "ksom", "--task", "positioning", "--sim-can-loss", "0.05",
+    run = rig_run("--rig", "powercube7", "--law", "ksom", "--task", "positioning", "--sim-can-loss", "0.05",
                  "--json", str(out))
     run.wait_for("[positioning] scored")
     code, _, err = run.finish()
@@ -47,8 +47,8 @@ def test_five_percent_can_frame_loss(tmp_path, fault_row):
     assert final <= 0.5 and lost > 0 and timeouts > 0, (r, sim, bridge)
 
 
-def test_silent_modules_fault_and_halt(tmp_path, fault_row):
-    run = RigRun(tmp_path, "--rig", "powercube7", "--law", "ibvs-global", "--task", "line")
+def test_silent_modules_fault_and_halt(tmp_path, fault_row, rig_run):
+    run = rig_run("--rig", "powercube7", "--law", "ibvs-global", "--task", "line")
     run.wait_for("[line] scored")
     time.sleep(1.0)
     sim = run.pid_of("sim_arm")

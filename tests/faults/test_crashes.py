@@ -8,14 +8,14 @@ import time
 
 import pytest
 
-from .rig_run import RigRun, limit_margin, speed_ratio, time_to_rest
+from .rig_run import limit_margin, motion_frames_after, speed_ratio, time_to_rest
 
 VICTIMS = ("controller", "vision_proc", "arm_bridge", "sim_arm", "logger")
 
 
 @pytest.mark.parametrize("victim", VICTIMS)
-def test_kill_9_during_motion(victim, tmp_path, fault_row):
-    run = RigRun(tmp_path, "--rig", "powercube7", "--law", "ibvs-global", "--task", "line")
+def test_kill_9_during_motion(victim, tmp_path, fault_row, rig_run):
+    run = rig_run("--rig", "powercube7", "--law", "ibvs-global", "--task", "line")
     run.wait_for("[line] scored")
     time.sleep(1.5)
     pid = run.pid_of(victim)
@@ -27,10 +27,16 @@ def test_kill_9_during_motion(victim, tmp_path, fault_row):
     margin = limit_margin(q)
     within = speed_ratio(qd) <= 1.0
     reported = f"{victim} died (killed by SIGKILL)" in err
-    if victim == "sim_arm":   # the arm itself is gone: the bridge must have halted, not driven on
-        halted = "HALT sent to every module" in (run.run_dir / "arm_bridge.log").read_text()
-        ok = code != 0 and reported and halted and margin > 0 and within
-        figure = f"bridge halted: {halted}; launcher exit {code}"
+    if victim == "sim_arm":
+        # The arm itself is gone: the bridge must stop commanding it and halt, not
+        # drive on. From can.log: motion commands end within the module timeout
+        # (0.1 s, config/bridge.yaml) plus two 10 ms cycles, and a HALT follows.
+        motions, halts = motion_frames_after(run.run_dir / "can.log", killed_at)
+        last_motion = (max(motions) - killed_at) if motions else 0.0
+        halted = bool(halts) and (not motions or min(halts) >= max(motions))
+        ok = code != 0 and reported and halted and last_motion <= 0.12 and margin > 0 and within
+        figure = (f"last motion command {1e3 * last_motion:.0f} ms after the kill, then HALT: {halted}; "
+                  f"launcher exit {code}")
     else:
         ok = code != 0 and reported and rest_s <= 0.1 and margin > 0 and within
         figure = f"at rest {1e3 * rest_s:.0f} ms after the kill (speed then {speed:.3f} rad/s); " \
@@ -41,6 +47,6 @@ def test_kill_9_during_motion(victim, tmp_path, fault_row):
     assert code != 0 and reported, err[-2000:]
     assert margin > 0 and within
     if victim == "sim_arm":
-        assert halted
+        assert halted and last_motion <= 0.12, (last_motion, halts[:3])
     else:
         assert rest_s <= 0.1, (speed, rest_s)

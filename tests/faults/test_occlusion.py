@@ -8,14 +8,14 @@ import time
 
 import numpy as np
 
-from .rig_run import RigRun, limit_margin, speed_ratio
+from .rig_run import limit_margin, speed_ratio
 
 DARK_S = 1.0
 
 
-def test_led_occluded_for_a_second(tmp_path, fault_row):
+def test_led_occluded_for_a_second(tmp_path, fault_row, rig_run):
     out = tmp_path / "results.json"
-    run = RigRun(tmp_path, "--rig", "powercube7", "--law", "ksom", "--task", "positioning", "--json", str(out))
+    run = rig_run("--rig", "powercube7", "--law", "ksom", "--task", "positioning", "--json", str(out))
     run.wait_for("[positioning] scored")
     sim = run.pid_of("sim_arm")
     time.sleep(0.3)                      # the arm is on its way to the goal

@@ -30,6 +30,8 @@ def add_arguments(parser) -> None:
     launcher.add_arguments(parser)
     parser.add_argument("--link-loss", type=float, default=0.0, metavar="FRACTION",
                         help="each host drops this fraction of the packets it receives from the bridge")
+    parser.add_argument("--link-delay", default=None, metavar="MS[:JITTER_MS]",
+                        help="each host receives the others' LCM traffic MS ± JITTER_MS late (e.g. 5:5)")
 
 
 def host_of(process: str) -> str:
@@ -79,6 +81,18 @@ def strip_option(argv: list[str], option: str) -> list[str]:
     return out
 
 
+def parse_delay(text: str) -> tuple[float, float]:
+    """'5:5' -> (0.005, 0.005) s; '5' -> (0.005, 0.0)."""
+    try:
+        parts = [float(x) for x in text.split(":")]
+    except ValueError:
+        parts = []
+    if len(parts) not in (1, 2) or any(x < 0 for x in parts) or (len(parts) == 2 and parts[1] > parts[0]):
+        raise SystemExit(f"rig run-distributed: --link-delay {text!r}: expected MS or MS:JITTER_MS, "
+                         "0 <= JITTER_MS <= MS")
+    return parts[0] / 1e3, (parts[1] if len(parts) == 2 else 0.0) / 1e3
+
+
 def distributed_url(url: str) -> str:
     return re.sub(r"ttl=\d+", "ttl=1", url) if "ttl=" in url else url + ("&" if "?" in url else "?") + "ttl=1"
 
@@ -86,11 +100,18 @@ def distributed_url(url: str) -> str:
 def run(args) -> int:
     launcher.reexec_isolated()
     url = distributed_url(lcm_url(args.lcm_url))
-    passthrough = strip_option(sys.argv[2:], "--link-loss")
+    passthrough = strip_option(strip_option(sys.argv[2:], "--link-loss"), "--link-delay")
+    delay = parse_delay(args.link_delay) if args.link_delay else None
+    Path(args.runs_dir).mkdir(parents=True, exist_ok=True)
     with Hosts(HOSTS) as hosts:
         if args.link_loss > 0:
             hosts.drop_incoming(args.link_loss)
             launcher.say(f"every host drops {100 * args.link_loss:g} % of the packets it receives from the bridge")
+        if delay is not None:
+            group = re.match(r"udpm://([0-9.]+)", url).group(1)
+            hosts.delay_incoming(*delay, group, stats_dir=args.runs_dir)
+            launcher.say(f"every host receives the others' LCM traffic {1e3 * delay[0]:g} ± "
+                         f"{1e3 * delay[1]:g} ms late (nftables + rigtools.delay_relay)")
         for name in HOSTS:
             launcher.say(f"host {name}: {hosts.address(name)} (namespace of pid {hosts.holders[name].pid})")
         argv = hosts.enter("control", str(launcher.VENV_BIN / "rig"), "run", *passthrough, "--lcm-url", url,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import subprocess
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from rigcommon.netns import isolation_problem
 
@@ -33,6 +34,7 @@ class Hosts:
     names: tuple[str, ...]
     local_can: tuple[str, ...] = ("robot",)
     holders: dict[str, subprocess.Popen] = field(default_factory=dict)
+    relays: dict[str, subprocess.Popen] = field(default_factory=dict)
 
     def __enter__(self) -> "Hosts":
         problem = isolation_problem()
@@ -82,7 +84,7 @@ class Hosts:
     def drop_incoming(self, fraction: float) -> None:
         """Every host drops this fraction of the packets it receives from the
         bridge (nftables `numgen random`): loss on each link, as netem would
-        inject it (this kernel has no sch_netem, so no delay)."""
+        inject it (this kernel has no sch_netem)."""
         per_mille = round(1000 * fraction)
         for name in self.holders:
             for rule in ("add table inet rig_link",
@@ -92,6 +94,32 @@ class Hosts:
                          f"numgen random mod 1000 lt {per_mille} drop"):
                 sh(*self.enter(name, "nft", *rule.split()))
 
+    def delay_incoming(self, delay_s: float, jitter_s: float, lcm_group: str, stats_dir=None) -> None:
+        """Every host receives the others' LCM traffic `delay_s` ± `jitter_s` late
+        (uniform, order kept): nftables drops it at the input hook and a
+        rigtools.delay_relay in the host delivers it again after the delay
+        (this kernel has no sch_netem). The links' MTU goes to 65535 so that an
+        LCM datagram is one frame for the relay."""
+        import sys
+
+        from rigcommon import realtime
+        for name in self.holders:
+            sh("ip", "link", "set", f"rig-{name}", "mtu", "65535")
+            sh(*self.enter(name, "ip", "link", "set", INSIDE, "mtu", "65535"))
+            for rule in ("add table inet rig_delay",
+                         "add chain inet rig_delay incoming { type filter hook input priority 0 ; }",
+                         f"add rule inet rig_delay incoming iifname {INSIDE} ip saddr != {self.address(name)} "
+                         f"ip daddr {lcm_group} drop"):
+                sh(*self.enter(name, "nft", *rule.split()))
+            argv = [sys.executable, "-m", "rigtools.delay_relay", "--iface", INSIDE, "--own", self.address(name),
+                    "--group", lcm_group, "--delay-ms", str(1e3 * delay_s), "--jitter-ms", str(1e3 * jitter_s),
+                    "--seed", str(self.names.index(name))]
+            if stats_dir is not None:
+                argv += ["--stats", str(Path(stats_dir) / f"delay-{name}.json")]
+            # the relay is the network: it runs above every process of the rig
+            argv = realtime.command("delay_relay", argv, realtime.available()[0])
+            self.relays[name] = subprocess.Popen(self.enter(name, *argv))
+
     def address(self, name: str) -> str:
         return f"{SUBNET}.{self.names.index(name) + 1}"
 
@@ -100,6 +128,14 @@ class Hosts:
         return ["nsenter", f"--net=/proc/{self.holders[name].pid}/ns/net", "--", *argv]
 
     def close(self) -> None:
+        for relay in self.relays.values():
+            relay.terminate()
+            try:
+                relay.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                relay.kill()
+                relay.wait()
+        self.relays.clear()
         # Deleting the outside end removes the pair at once (a dying namespace
         # would release its end only later, asynchronously).
         for name, holder in self.holders.items():

@@ -17,6 +17,7 @@ from pathlib import Path
 import lcm
 
 import rig
+from rigcommon import realtime
 from rigcommon.config import REPO_ROOT, ConfigError, channel, lcm_url, load_rig, process_config
 from rigcommon.netns import isolation_problem
 
@@ -27,6 +28,7 @@ from .procs import ManagedProcess, describe_exit
 from .results import print_results
 from .scenario import Scenario, progress_printer
 from .tasks import TASKS, make_task
+from .timing import windows_for
 
 VENV_BIN = REPO_ROOT / ".venv" / "bin"
 BUILD = REPO_ROOT / "build"
@@ -116,6 +118,8 @@ def process_specs(args, run_dir: Path, model: Path | None) -> dict[str, ManagedP
         "controller": controller,
     }
     names = list(START_ORDER)
+    fifo = realtime_available()[0]
+    argv = {name: realtime.command(name, a, fifo) for name, a in argv.items()}
     hosts = dict(h.split("=", 1) for h in getattr(args, "hosts", []))
     if hosts:
         for host, pid in hosts.items():
@@ -124,10 +128,51 @@ def process_specs(args, run_dir: Path, model: Path | None) -> dict[str, ManagedP
                 if on == host:
                     argv[name] = enter + argv[name]
             # One more logger per remote host: what that host received, and when (per-link latency).
-            argv[f"logger-{host}"] = enter + [str(VENV_BIN / "rig"), "log", "--name", f"logger-{host}", "-o",
-                                              str(run_dir / f"rig-{host}.lcmlog"), *url]
+            argv[f"logger-{host}"] = enter + realtime.command("logger", [
+                str(VENV_BIN / "rig"), "log", "--name", f"logger-{host}", "-o", str(run_dir / f"rig-{host}.lcmlog"),
+                *url], fifo)
             names.insert(1, f"logger-{host}")
     return {name: ManagedProcess(name, argv[name], run_dir / f"{name}.log") for name in names}
+
+
+_REALTIME: tuple[bool, str] | None = None
+
+
+def realtime_available() -> tuple[bool, str]:
+    """Once per launcher: may the rig's processes run SCHED_FIFO here?"""
+    global _REALTIME
+    if _REALTIME is None:
+        _REALTIME = realtime.available()
+    return _REALTIME
+
+
+def record_realtime(run_dir: Path, procs: dict[str, ManagedProcess]) -> dict:
+    """realtime.json: the policy and priority each thread of each process (and of
+    its children, the render worker) actually runs at."""
+    ok, why = realtime_available()
+    record = {"fifo_available": ok, "reason": why, "settings": realtime.settings(), "processes": {}}
+    for name, proc in procs.items():
+        if proc.pid is None:
+            continue
+        record["processes"][name] = {str(pid): realtime.snapshot(pid) for pid in [proc.pid, *descendants(proc.pid)]}
+    (run_dir / "realtime.json").write_text(json.dumps(record, indent=1))
+    return record
+
+
+def descendants(pid: int) -> list[int]:
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        children.setdefault(ppid, []).append(int(stat.parent.name))
+    out, todo = [], list(children.get(pid, []))
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo += children.get(p, [])
+    return sorted(out)
 
 
 class Rig:
@@ -235,8 +280,14 @@ def launch(args, with_scenario: bool) -> int:
     run_dir = new_run_dir(Path(args.runs_dir))
     say(f"run folder {run_dir}")
     procs = process_specs(args, run_dir, model)
+    fifo, why = realtime_available()
+    if fifo:
+        realtime.raise_self("rig")     # the scenario: TARGET on time, no feature missed
+    else:
+        say(f"real-time priority not available ({why}): every process runs SCHED_OTHER, "
+            "so a busy machine will show in this run's timing")
     (run_dir / "rig.json").write_text(json.dumps(
-        {"command": sys.argv, "rig": args.rig, "law": args.law,
+        {"command": sys.argv, "rig": args.rig, "law": args.law, "realtime": {"fifo": fifo, "reason": why},
          "processes": {name: p.argv for name, p in procs.items()}}, indent=1))
     bus = Rig(procs, lcm_url(args.lcm_url), float(process_config("bridge", args.rig)["start_guard_s"]))
     signal.signal(signal.SIGINT, bus.on_signal)
@@ -244,6 +295,7 @@ def launch(args, with_scenario: bool) -> int:
     results, status, order = [], 0, STOP_ORDER
     try:
         bus.start(say)
+        record_realtime(run_dir, procs)
         say("all processes running")
         if with_scenario:
             results = run_scenario(args, bus, rig_cfg)
@@ -277,6 +329,7 @@ def launch(args, with_scenario: bool) -> int:
     finally:
         # Whatever happened (a bug in the scenario included), nothing is left running.
         bus.stop(order)
+        realtime.lower_self()
         say(f"stopped; logs in {run_dir}")
     if status:
         return status
@@ -301,21 +354,25 @@ def run_scenario(args, bus: Rig, rig_cfg) -> list[dict]:
     return results
 
 
-def lost_in_log(log: Path, results: list[dict]) -> None:
-    """messages_lost per task: sequence gaps in the logger's record of the task."""
-    windows = [(r, *r["window_utime"], ChannelStats()) for r in results]
+def judge_from_log(log: Path, results: list[dict], rig_cfg) -> None:
+    """Per task, from the logger's record of its window: messages_lost (sequence
+    gaps) and timing (camera rates, simulator lag, STALE statuses, value ages;
+    a window the rig did not run in real time is marked invalid)."""
+    windows = [(r, ChannelStats(), timing) for r, timing in zip(results, windows_for(results, rig_cfg))]
     for event in read_log(log):
-        for _, start, end, stats in windows:
-            if start <= event.timestamp <= end:
+        for _, stats, timing in windows:
+            if timing.contains(event.timestamp):
                 stats.add(event.channel, event.data)
-    for r, _, _, stats in windows:
+                timing.add(event.channel, event.data)
+    for r, stats, timing in windows:
         r["messages_lost"] = stats.lost()
+        r["timing"] = timing.summary()
 
 
 def write_results(args, run_dir: Path, results: list[dict], rig_cfg) -> None:
     log = run_dir / "rig.lcmlog"
     if log.exists():
-        lost_in_log(log, results)
+        judge_from_log(log, results, rig_cfg)
     (run_dir / "results.json").write_text(json.dumps(results, indent=1))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))

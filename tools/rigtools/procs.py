@@ -11,6 +11,9 @@ from pathlib import Path
 
 
 PR_SET_PDEATHSIG = 1
+# numpy's OpenBLAS would start a spinning worker thread per core in every
+# process, inheriting SCHED_FIFO; the rig's matrices are 7×7 at most.
+SINGLE_THREADED_MATHS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 
 def die_with_parent() -> None:
@@ -31,8 +34,9 @@ class ManagedProcess:
     def start(self) -> None:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         out = open(self.log_path, "wb")
+        env = {**(self.env if self.env is not None else os.environ), **SINGLE_THREADED_MATHS}
         self.proc = subprocess.Popen(self.argv, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     start_new_session=True, env=self.env, preexec_fn=die_with_parent)
+                                     start_new_session=True, env=env, preexec_fn=die_with_parent)
         out.close()
 
     @property

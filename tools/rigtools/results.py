@@ -47,3 +47,17 @@ def print_results(results: list[dict], rig) -> None:
             print(extra)
         for problem in limit_violations(r):
             print(f"  LIMIT VIOLATION in {r['task']}: {problem}")
+        timing = r.get("timing")
+        if timing is not None and not timing["valid"]:
+            print(f"  INVALID {r['task']}: not a real-time measurement: " + "; ".join(timing["invalid_reasons"]))
+    timed = [r["timing"] for r in results if r.get("timing")]
+    if timed:
+        rates = {}
+        for t in timed:
+            for ch, hz in t["camera_hz"].items():
+                rates[ch] = min(rates.get(ch, hz), hz)
+        ages = [t["position_age_p99_ms"] for t in timed if t["position_age_p99_ms"] is not None]
+        print("  timing (from the log): cameras " + ", ".join(f"{ch} {hz:.1f} Hz" for ch, hz in rates.items())
+              + (f"; ARM_STATUS position age p99 {max(ages):.1f} ms" if ages else "")
+              + f"; STALE statuses {sum(t['status_stale'] for t in timed)}"
+              + f"; simulator lag events {sum(t['sim_lag_events'] for t in timed)}")

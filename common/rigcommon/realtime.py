@@ -1,0 +1,129 @@
+"""Real-time scheduling of the rig's processes (config/realtime.yaml).
+
+The launcher starts a listed process as `chrt -f PRIORITY ...`, so every
+thread it creates inherits SCHED_FIFO; a process lowers what must not run
+at that priority (the simulator's render worker) and raises what must run
+above it (the simulator's CAN thread). Without the privilege (not root, no
+RLIMIT_RTPRIO) everything runs at normal priority and the launcher says so
+once; `available()` tells which, `snapshot(pid)` what each thread got.
+"""
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import threading
+from pathlib import Path
+
+from .config import ConfigError, config_dir, load_yaml
+
+MCL_CURRENT, MCL_FUTURE = 1, 2
+POLICY_NAMES = {os.SCHED_OTHER: "SCHED_OTHER", os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR",
+                getattr(os, "SCHED_BATCH", 3): "SCHED_BATCH", getattr(os, "SCHED_IDLE", 5): "SCHED_IDLE"}
+
+
+def settings() -> dict:
+    data = load_yaml(config_dir() / "realtime.yaml")
+    prio = data.get("fifo_priority") or {}
+    lo, hi = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
+    for name, p in prio.items():
+        if not isinstance(p, int) or not lo <= p < hi:    # < hi: a thread may be raised by one
+            raise ConfigError(f"config/realtime.yaml: fifo_priority.{name} must be an integer in {lo}..{hi - 1}")
+    return {"fifo_priority": dict(prio), "lock_memory": bool(data.get("lock_memory", False))}
+
+
+def priority_of(name: str) -> int | None:
+    return settings()["fifo_priority"].get(name)
+
+
+def available() -> tuple[bool, str]:
+    """Whether this process may start SCHED_FIFO children (tried on itself, then undone)."""
+    before = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except PermissionError:
+        return False, "no permission for SCHED_FIFO (needs root, CAP_SYS_NICE or an RLIMIT_RTPRIO)"
+    except OSError as exc:
+        return False, f"SCHED_FIFO refused: {exc}"
+    os.sched_setscheduler(0, before[0], os.sched_param(before[1]))
+    return True, "SCHED_FIFO available"
+
+
+def command(name: str, argv: list[str], enabled: bool) -> list[str]:
+    """argv, started at the configured FIFO priority when enabled and listed."""
+    prio = priority_of(name) if enabled else None
+    return ["chrt", "-f", str(prio), *argv] if prio is not None else list(argv)
+
+
+def raise_self(name: str) -> bool:
+    """This process at its configured FIFO priority; what it forks starts SCHED_OTHER."""
+    prio = priority_of(name)
+    if prio is None:
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(prio))
+    except OSError:
+        return False
+    return True
+
+
+def lower_self() -> None:
+    """Back to SCHED_OTHER (the launcher, once the rig has stopped: reports are not real-time)."""
+    if os.sched_getscheduler(0) != os.SCHED_OTHER:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def is_fifo() -> bool:
+    return os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR)
+
+
+def raise_this_thread(by: int = 1) -> bool:
+    """A thread of a FIFO process runs `by` above its process (the CAN service)."""
+    if not is_fifo():
+        return False
+    tid = threading.get_native_id()
+    prio = os.sched_getparam(0).sched_priority + by
+    try:
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(min(prio, os.sched_get_priority_max(os.SCHED_FIFO))))
+    except OSError:
+        return False
+    return True
+
+
+def become(name: str) -> None:
+    """A child of a FIFO process (the render worker) takes its own configured
+    priority, every thread it has so far included; SCHED_OTHER when unlisted."""
+    if not is_fifo():
+        return
+    prio = priority_of(name)
+    policy, param = (os.SCHED_FIFO, os.sched_param(prio)) if prio else (os.SCHED_OTHER, os.sched_param(0))
+    for task in Path("/proc/self/task").iterdir():
+        try:
+            os.sched_setscheduler(int(task.name), policy, param)
+        except OSError:
+            pass
+
+
+def lock_memory() -> bool:
+    """mlockall(MCL_CURRENT | MCL_FUTURE) when configured and this process is FIFO."""
+    if not (is_fifo() and settings()["lock_memory"]):
+        return False
+    libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+    return libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0
+
+
+def snapshot(pid: int) -> list[dict]:
+    """Every thread of `pid`: name, policy, priority, nice (what it actually got)."""
+    out = []
+    for task in sorted(Path(f"/proc/{pid}/task").glob("*"), key=lambda p: int(p.name)):
+        tid = int(task.name)
+        try:
+            policy = os.sched_getscheduler(tid)
+            prio = os.sched_getparam(tid).sched_priority
+            comm = (task / "comm").read_text().strip()
+            nice = int((task / "stat").read_text().rsplit(")", 1)[1].split()[16])
+        except (OSError, ValueError, IndexError):
+            continue
+        out.append({"tid": tid, "thread": comm, "policy": POLICY_NAMES.get(policy, str(policy)),
+                    "priority": prio, "nice": nice})
+    return out

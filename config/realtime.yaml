@@ -1,0 +1,26 @@
+# Real-time scheduling of the rig's processes (SCHED_FIFO, `chrt -f`), as HIL
+# rigs and ros2_control set-ups run their control loops. Higher runs first.
+# Read by rigcommon.realtime; the launcher (and every test that starts a
+# process the launcher's way) applies it when the OS allows it, records what
+# each thread got in the run folder (realtime.json), and runs without it,
+# saying so once, when it does not.
+#
+# The emulated modules stand in for hardware, which is never descheduled: the
+# simulator's physics and CAN service run highest, then the bridge's cycle,
+# then the per-frame work of the tracker and the controller, then the
+# scenario (the target generator and judge), the cameras and the recorder.
+# Everything not listed (reports, model training, the kernel's writeback)
+# stays SCHED_OTHER.
+fifo_priority:
+  delay_relay: 85      # fault injection only (rig run-distributed --link-delay): it is the network
+  sim_arm: 82          # its module-bus thread gets +1
+  arm_bridge: 80
+  controller: 60
+  vision_proc: 60
+  rig: 50              # the launcher: its scenario publishes TARGET and scores the run; its
+                       # children start SCHED_OTHER (SCHED_RESET_ON_FORK) unless listed here
+  sim_arm_render: 40   # the simulator's render worker (a camera): below every control loop, above
+                       # SCHED_OTHER, so a busy machine cannot take the cameras' frame rate
+  logger: 30           # the recorder (`rig log` and its rig_logger): below everything that acts, but a
+                       # busy machine must not make it lose what the rig said (its disk writes are buffered)
+lock_memory: true      # mlockall in sim_arm and arm_bridge: no page fault inside a cycle

@@ -1,0 +1,76 @@
+"""Real-time scheduling as config/realtime.yaml sets it (rigcommon.realtime):
+listed processes start SCHED_FIFO at their priority, a FIFO parent's children
+start SCHED_OTHER unless listed, the render worker takes its own priority, and
+without the privilege everything runs at normal priority, said once."""
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from rigcommon import realtime
+from rigcommon.config import REPO_ROOT
+
+PY = sys.executable
+needs_fifo = pytest.mark.skipif(not realtime.available()[0], reason="SCHED_FIFO not permitted here")
+
+
+def run_py(code: str, argv_prefix=()) -> str:
+    out = subprocess.run([*argv_prefix, PY, "-c", code], capture_output=True, text=True, timeout=30,
+                         cwd=REPO_ROOT)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip()
+
+
+def test_command_wraps_only_listed_processes():
+    prio = realtime.settings()["fifo_priority"]
+    assert realtime.command("arm_bridge", ["x"], True) == ["chrt", "-f", str(prio["arm_bridge"]), "x"]
+    assert realtime.command("ksom_train", ["x"], True) == ["x"]
+    assert realtime.command("arm_bridge", ["x"], False) == ["x"]
+    # the hardware stand-in above the driver, the driver above the per-frame work
+    assert prio["sim_arm"] > prio["arm_bridge"] > prio["controller"] > prio["rig"] > prio["sim_arm_render"] \
+        > prio["logger"]
+
+
+@needs_fifo
+def test_a_listed_process_and_every_thread_it_starts_run_fifo():
+    code = ("import threading, time, json, os; from rigcommon import realtime; "
+            "t = threading.Thread(target=time.sleep, args=(0.5,)); t.start(); "
+            "print(json.dumps(realtime.snapshot(os.getpid())))")
+    import json
+    threads = json.loads(run_py(code, realtime.command("arm_bridge", [], True)))
+    assert len(threads) == 2
+    want = realtime.priority_of("arm_bridge")
+    assert all(t["policy"] == "SCHED_FIFO" and t["priority"] == want for t in threads), threads
+
+
+@needs_fifo
+def test_children_of_the_launcher_start_normal_and_the_render_worker_takes_its_own():
+    code = ("import os, subprocess, sys; from rigcommon import realtime; "
+            "assert realtime.raise_self('rig'); "
+            "child = subprocess.run([sys.executable, '-c', 'import os; print(os.sched_getscheduler(0))'], "
+            "capture_output=True, text=True).stdout.strip(); "
+            "print(os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK, child)")
+    parent, child = run_py(code).split()
+    assert int(parent) == os.SCHED_FIFO and int(child) == os.SCHED_OTHER
+    code = ("import os; from rigcommon import realtime; realtime.become('sim_arm_render'); "
+            "print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)")
+    policy, prio = run_py(code, realtime.command("sim_arm", [], True)).split()
+    assert int(policy) == os.SCHED_FIFO and int(prio) == realtime.priority_of("sim_arm_render")
+
+
+@pytest.mark.skipif(os.getuid() != 0 or shutil.which("setpriv") is None, reason="needs root to drop to nobody")
+def test_without_the_privilege_it_says_why():
+    code = "from rigcommon import realtime; ok, why = realtime.available(); print(ok, '|', why)"
+    out = run_py(code, ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups",
+                        "--inh-caps=-all", "--bounding-set=-sys_nice"])
+    ok, why = out.split("|")
+    assert ok.strip() == "False" and "SCHED_FIFO" in why
+
+
+def test_priorities_out_of_range_are_refused(tmp_path, monkeypatch):
+    (tmp_path / "realtime.yaml").write_text("fifo_priority:\n  arm_bridge: 99\n")
+    monkeypatch.setenv("RIG_CONFIG_DIR", str(tmp_path))
+    with pytest.raises(realtime.ConfigError, match="fifo_priority.arm_bridge"):
+        realtime.settings()

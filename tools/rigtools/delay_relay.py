@@ -1,0 +1,133 @@
+"""Delays the LCM traffic one host of the distributed rig receives from the
+others: 5 ± 5 ms on every link, without sch_netem (this kernel has none).
+
+Runs inside a host's namespace (rigtools.hosts.Hosts.delay_incoming starts
+it). An nftables rule drops the LCM packets arriving from other hosts at the
+input hook; this relay reads the same packets from an AF_PACKET socket on the
+host's link (which sees them before netfilter), holds each for a delay drawn
+uniformly from [mean − jitter, mean + jitter], and delivers it to the host's
+own sockets (multicast TTL 0, loopback on). As with netem's jitter, small
+messages may overtake each other; the fragments of a large LCM message
+(LC03: camera frames) share their first fragment's delay and never overtake
+an earlier large message of the same sender, because LCM reassembles one
+fragmented message per sender at a time. The links' MTU is raised so that
+one LCM datagram is one frame.
+
+    python -m rigtools.delay_relay --iface rig-eth0 --own 10.77.0.2 --delay-ms 5 --jitter-ms 5
+"""
+from __future__ import annotations
+
+import argparse
+import heapq
+import json
+import random
+import select
+import signal
+import socket
+import struct
+import sys
+import time
+
+ETH_P_IP = 0x0800
+PACKET_OUTGOING = 4
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="delay_relay", description=__doc__.split("\n\n")[0])
+    p.add_argument("--iface", required=True)
+    p.add_argument("--own", required=True, help="this host's address (its own packets are not delayed)")
+    p.add_argument("--group", default="239.255.76.67")
+    p.add_argument("--delay-ms", type=float, default=5.0)
+    p.add_argument("--jitter-ms", type=float, default=5.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--stats", help="write relayed count and delay percentiles here (JSON) at exit")
+    return p.parse_args(argv)
+
+
+def udp_to_group(frame: bytes, group: bytes, own: bytes):
+    """(sender, dst port, payload) of an IPv4 UDP datagram to `group` from another host, else None."""
+    if len(frame) < 14 + 20 + 8 or struct.unpack_from("!H", frame, 12)[0] != ETH_P_IP:
+        return None
+    ip = frame[14:]
+    ihl = (ip[0] & 0x0F) * 4
+    if ip[9] != socket.IPPROTO_UDP or ip[16:20] != group or ip[12:16] == own:
+        return None
+    if struct.unpack_from("!H", ip, 6)[0] & 0x3FFF:       # a fragment: the MTU should prevent it
+        return "fragment"
+    total = struct.unpack_from("!H", ip, 2)[0]
+    sport, port = struct.unpack_from("!HH", ip, ihl)
+    return (bytes(ip[12:16]), sport), port, bytes(ip[ihl + 8:total])
+
+
+class Delays:
+    """Due times: U(lo, hi) per message; a large message's fragments go together, in order."""
+
+    def __init__(self, lo: float, hi: float, seed: int):
+        self.lo, self.hi, self.rng = lo, hi, random.Random(seed)
+        self.large: dict = {}             # sender -> (seqno, due) of its latest fragmented message
+
+    def due(self, now: float, sender, payload: bytes) -> float:
+        mine = now + self.rng.uniform(self.lo, self.hi)
+        if payload[:4] != b"LC03" or len(payload) < 20:
+            return mine
+        seqno, fragment = struct.unpack_from("!I", payload, 4)[0], struct.unpack_from("!H", payload, 16)[0]
+        last = self.large.get(sender)
+        if last is not None and last[0] == seqno and fragment:
+            return last[1]
+        due = max(mine, last[1]) if last is not None else mine
+        self.large[sender] = (seqno, due)
+        return due
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    raw = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_IP))
+    raw.bind((args.iface, 0))
+    raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+    out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    out.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(args.own))
+    out.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)     # this host only
+    out.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+    out.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8 << 20)
+    group, own = socket.inet_aton(args.group), socket.inet_aton(args.own)
+    delays_of = Delays(max(0.0, args.delay_ms - args.jitter_ms) / 1e3, (args.delay_ms + args.jitter_ms) / 1e3,
+                       args.seed)
+    due: list = []
+    n, delays, fragments = 0, [], 0
+    print(f"delay_relay: {args.iface} ({args.own}): {args.delay_ms} ± {args.jitter_ms} ms", flush=True)
+    while not stop:
+        timeout = max(0.0, due[0][0] - time.monotonic()) if due else 0.2
+        try:
+            readable = select.select([raw], [], [], timeout)[0]
+        except InterruptedError:
+            continue
+        if readable:
+            frame, addr = raw.recvfrom(1 << 17)
+            if addr[2] != PACKET_OUTGOING:
+                got = udp_to_group(frame, group, own)
+                if got == "fragment":
+                    fragments += 1
+                elif got is not None:
+                    sender, port, payload = got
+                    now = time.monotonic()
+                    heapq.heappush(due, (delays_of.due(now, sender, payload), n, now, (port, payload)))
+                    n += 1
+        now = time.monotonic()
+        while due and due[0][0] <= now:
+            _, _, arrived, (port, payload) = heapq.heappop(due)
+            out.sendto(payload, (args.group, port))
+            delays.append(time.monotonic() - arrived)
+    if args.stats:
+        delays.sort()
+        pick = (lambda q: 1e3 * delays[min(len(delays) - 1, int(q * len(delays)))]) if delays else (lambda q: None)
+        with open(args.stats, "w") as f:
+            json.dump({"relayed": len(delays), "fragments_dropped": fragments, "delay_ms_p50": pick(0.5),
+                       "delay_ms_p99": pick(0.99), "delay_ms_max": pick(1.0)}, f)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
