@@ -397,7 +397,10 @@ class Bridge:
         bound = self.s.max_value_age_s
         if self.cycle_late > bound:
             return f"STALE: cycle {1e3 * self.cycle_late:.1f} ms late (bound {1e3 * bound:.0f} ms)"
-        for what, ages in (("position", q_age), ("velocity", qd_age)):
+        # A velocity estimated from positions is as fresh as its newest position; its
+        # lag of half a window is the filter's, and is what ARM_STATUS_AGE reports.
+        checked = [("position", q_age)] + ([("velocity", qd_age)] if "velocity" in self.s.poll else [])
+        for what, ages in checked:
             k = max(range(self.n), key=lambda i: ages[i] if math.isfinite(ages[i]) else math.inf)
             if not ages[k] <= bound:
                 return (f"STALE: module {self.ids[k]} ({self.joints[k].name}) {what} "

@@ -2,7 +2,8 @@
 # Times in seconds. Read with rigcommon.config.process_config("bridge", rig).
 powercube7:
   cycle_hz: 100               # control cycle = ARM_STATUS rate
-  ack_wait_fraction: 0.6      # wait at most this part of a cycle for the acks
+  ack_wait_fraction: 0.8      # acks and poll replies awaited until 8 ms into the cycle (~4.5 ms of frames
+                              # on the 1 Mbit/s bus: 7 motions, 7 acks, 14 polls and replies, a refresh)
   module_timeout_s: 0.1       # no reply from a module for this long -> FAULT (the emulator on a
                               # loaded 2-core machine can be descheduled for 60+ ms)
   command_timeout_s: 0.1      # bridge watchdog: no valid command -> zero velocity/current

@@ -8,9 +8,10 @@
 # The emulated modules stand in for hardware, which is never descheduled: the
 # simulator's physics and CAN service run highest, then the bridge's cycle,
 # then the per-frame work of the tracker and the controller, then the
-# scenario (the target generator and judge), the cameras and the recorder.
-# Everything not listed (reports, model training, the kernel's writeback)
-# stays SCHED_OTHER.
+# scenario (the target generator and judge) and the cameras. Everything not
+# listed stays SCHED_OTHER: the logger (its compressing writer threads would
+# add to the real-time load; its receive thread keeps up through a large
+# socket buffer), reports, model training.
 fifo_priority:
   delay_relay: 85      # fault injection only (rig run-distributed --link-delay): it is the network
   sim_arm: 82          # its module-bus thread gets +1
@@ -21,6 +22,4 @@ fifo_priority:
                        # children start SCHED_OTHER (SCHED_RESET_ON_FORK) unless listed here
   sim_arm_render: 40   # the simulator's render worker (a camera): below every control loop, above
                        # SCHED_OTHER, so a busy machine cannot take the cameras' frame rate
-  logger: 30           # the recorder (`rig log` and its rig_logger): below everything that acts, but a
-                       # busy machine must not make it lose what the rig said (its disk writes are buffered)
 lock_memory: true      # mlockall in sim_arm and arm_bridge: no page fault inside a cycle

@@ -112,7 +112,25 @@ def to_gray(rgb: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(gray), 0, 255).astype(np.uint8)
 
 
-class CameraRenderer:
+class Renderer:
+    """What every renderer shares: sensor effects, and the camera's pixel format."""
+    camera = None
+    effects: SensorEffects
+    rng: np.random.Generator
+
+    def render_rgb(self, spots=(), lights=()) -> np.ndarray:
+        raise NotImplementedError
+
+    def finish(self, rgb: np.ndarray) -> np.ndarray:
+        return apply_effects(rgb, self.effects, self.rng) if self.effects.active else rgb
+
+    def render(self, spots=(), lights=()) -> np.ndarray:
+        """The image in the camera's configured pixel format (H×W×3 or H×W)."""
+        rgb = self.render_rgb(spots, lights)
+        return to_gray(rgb) if self.camera.pixel_format == "GRAY8" else rgb
+
+
+class CameraRenderer(Renderer):
     """Renders one configured camera from a pybullet client with TinyRenderer."""
 
     def __init__(self, client, camera, supersample: int = 1, spot_supersample: int = 4,
@@ -192,11 +210,4 @@ class CameraRenderer:
                 rgb[v0:v1, u0:u1] = self._render(sub, projection_matrix(sub, self.near, self.far, k), k)
         for point, radius, color in lights:
             self.add_light(rgb, point, radius, color)
-        if self.effects.active:
-            rgb = apply_effects(rgb, self.effects, self.rng)
-        return rgb
-
-    def render(self, spots=(), lights=()) -> np.ndarray:
-        """The image in the camera's configured pixel format (H×W×3 or H×W)."""
-        rgb = self.render_rgb(spots, lights)
-        return to_gray(rgb) if self.camera.pixel_format == "GRAY8" else rgb
+        return self.finish(rgb)

@@ -23,7 +23,7 @@ import math
 import cv2
 import numpy as np
 
-from .camera_render import SensorEffects, apply_effects
+from .camera_render import Renderer, SensorEffects
 
 cv2.setNumThreads(1)               # small polygons: a thread pool only adds wake-ups
 
@@ -54,8 +54,8 @@ def shape_outline(geometry: int, dims, client) -> np.ndarray | None:
     return None
 
 
-class FlatRenderer:
-    """Same interface as camera_render.CameraRenderer (render_rgb / render)."""
+class FlatRenderer(Renderer):
+    """The flat-lit scene from the visual shapes (interface of camera_render.Renderer)."""
 
     def __init__(self, client, camera, spot_supersample: int = 16, effects: SensorEffects | None = None,
                  seed: int = 0, near: float = 0.05, far: float = 10.0, backdrop=(20, 20, 20),
@@ -171,11 +171,4 @@ class FlatRenderer:
                 self._fill(rgb, pos, rot, outline, color)
         for point, radius, color in lights:
             self.disc(rgb, point, radius, color, add=True)
-        if self.effects.active:
-            rgb = apply_effects(rgb, self.effects, self.rng)
-        return rgb
-
-    def render(self, spots=(), lights=()) -> np.ndarray:
-        from .camera_render import to_gray
-        rgb = self.render_rgb(spots, lights)
-        return to_gray(rgb) if self.camera.pixel_format == "GRAY8" else rgb
+        return self.finish(rgb)

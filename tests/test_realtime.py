@@ -29,8 +29,8 @@ def test_command_wraps_only_listed_processes():
     assert realtime.command("ksom_train", ["x"], True) == ["x"]
     assert realtime.command("arm_bridge", ["x"], False) == ["x"]
     # the hardware stand-in above the driver, the driver above the per-frame work
-    assert prio["sim_arm"] > prio["arm_bridge"] > prio["controller"] > prio["rig"] > prio["sim_arm_render"] \
-        > prio["logger"]
+    assert prio["sim_arm"] > prio["arm_bridge"] > prio["controller"] > prio["rig"] > prio["sim_arm_render"]
+    assert "logger" not in prio
 
 
 @needs_fifo

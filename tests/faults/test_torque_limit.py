@@ -1,0 +1,66 @@
+"""A joint driven into its limit in torque mode, with one core kept busy: the
+bridge's limits act before the module's. vertical2's joint 2 is pushed
+outwards with a constant torque (plus gravity) until it reaches its limit and
+beyond the time it needs to stop; the bridge brakes it from extrapolated data
+(age + one cycle) and holds it with its wall inside joint_limit_margin_deg, so
+no module ever reports BEYOND_SOFT and the bridge never faults."""
+import math
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import rig
+from rig_processes import Bus, started, wait_accepting
+from rigcommon.config import load_rig, process_config
+
+from arm_bridge import codec as c
+
+BUSY = "import time\nend = time.monotonic() + 60\nwhile time.monotonic() < end:\n    pass\n"
+
+
+def publish_torque(bus: Bus, torque, seq):
+    status = bus.latest["ARM_STATUS"]
+    cmd = rig.joint_command_t()
+    cmd.utime, cmd.seq, cmd.session, cmd.features_seq = int(time.time() * 1e6), seq, status.session, -1
+    cmd.mode, cmd.n, cmd.value = rig.joint_command_t.TORQUE, len(torque), [float(v) for v in torque]
+    bus.lc.publish("ARM_COMMAND", cmd.encode())
+
+
+def test_torque_mode_stops_inside_the_margin_under_load(tmp_path, fault_row):
+    cfg = load_rig("vertical2")
+    joint = cfg.joints[1]
+    margin = math.radians(process_config("bridge", "vertical2")["joint_limit_margin_deg"])
+    push = -2.0          # N·m outwards on joint 2 (towards min_deg), 40 % of k_t·max_current, gravity on top
+    bus = Bus(keep=("ARM_STATUS",))
+    busy = subprocess.Popen([sys.executable, "-c", BUSY])       # one core kept busy, ended by PID below
+    try:
+        with started(["sim_arm", "arm_bridge"], "vertical2", tmp_path, bus):
+            wait_accepting(bus)
+            seq, end = 0, time.monotonic() + 4.0
+            while time.monotonic() < end:
+                publish_torque(bus, [0.0, push], seq)
+                seq += 1
+                bus.spin(0.01)
+    finally:
+        busy.kill()
+        busy.wait()
+    statuses = [s for s in bus.kept["ARM_STATUS"] if s.command_mode == rig.joint_command_t.TORQUE]
+    q2 = np.array([s.position[1] for s in statuses])
+    words = [s.module_state[1] for s in statuses]
+    beyond = sum(1 for w in words if w & c.ST_BEYOND_SOFT)
+    faults = sum(1 for s in statuses if s.bridge_state == rig.joint_status_t.FAULT)
+    lowest = float(q2.min()) if q2.size else float("nan")
+    inside = lowest - joint.min                      # > 0: the soft limit was never reached
+    reached_margin = lowest < joint.min + margin     # it did get to the limit's margin band
+    ok = bool(q2.size) and beyond == 0 and faults == 0 and inside > 0 and reached_margin
+    fault_row("torque mode driven into a joint limit, one core busy",
+              f"vertical2 joint 2 pushed outwards at {-push} N·m (plus gravity) for 4 s, a Python busy loop "
+              "on one core", "the bridge brakes from extrapolated data and holds the joint inside its "
+              "margin: no BEYOND_SOFT, no FAULT",
+              f"closest {math.degrees(inside):.2f}° to the soft limit (margin "
+              f"{math.degrees(margin):.0f}°); BEYOND_SOFT in {beyond} statuses; FAULT in {faults}", ok)
+    assert q2.size > 100
+    assert reached_margin, f"joint 2 got only to {math.degrees(lowest):.1f}°"
+    assert beyond == 0 and faults == 0 and inside > 0, (math.degrees(inside), beyond, faults)
