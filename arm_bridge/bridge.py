@@ -257,9 +257,9 @@ class Bridge:
         not_ok = self._take_replies(replies)
         now = self.clock()
         if not_ok and driving:
-            # read the full state words within this cycle's window, so the fault message names the bits
+            # read the full state words (one ack window), so the fault message names the bits
             words = self.driver.exchange([c.get_param(self.ids[k], c.P_STATE) for k in not_ok],
-                                         max(0.0, deadline - self.clock()))
+                                         self.s.period * self.s.ack_wait_fraction)
             self._take_replies(list(zip(words, self.driver.arrival)))
         if driving:
             self._check_faults(now, not_ok)
