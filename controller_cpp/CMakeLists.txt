@@ -17,7 +17,8 @@ add_executable(controller_tests
   tests/test_training.cpp
   tests/test_laws.cpp
   tests/test_model_file.cpp
-  tests/test_controller_core.cpp)
+  tests/test_controller_core.cpp
+  tests/test_ksom_servo.cpp)
 target_link_libraries(controller_tests PRIVATE controller_core GTest::gtest_main)
 gtest_discover_tests(controller_tests TEST_PREFIX "controller." DISCOVERY_TIMEOUT 30)
 
@@ -37,6 +38,9 @@ target_link_libraries(controller_bench PRIVATE controller_core)
 target_compile_options(controller_bench PRIVATE -O3)
 add_executable(ksom_tasks_bench bench/ksom_tasks_bench.cpp)
 target_link_libraries(ksom_tasks_bench PRIVATE controller_core)
-# Training-setup study over seeds: ksom_experiment LATTICE PATTERNS SEEDS [W3] [mid|home]
+# Training-setup study over seeds: ksom_training_study LATTICE PATTERNS SEEDS [W3] [mid|home]
+add_executable(ksom_training_study bench/ksom_training_study.cpp)
+target_link_libraries(ksom_training_study PRIVATE controller_core)
+# Issue 14's kinematic study: laws × maps × tasks over training seeds (bench/RESULTS.md).
 add_executable(ksom_experiment bench/ksom_experiment.cpp)
 target_link_libraries(ksom_experiment PRIVATE controller_core)

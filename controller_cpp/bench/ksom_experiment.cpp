@@ -1,113 +1,291 @@
-// Training-setup experiment: trains over several seeds and reports quality
-// (eigenvalues within 0.2 of 1, centre errors, Table 3 closed loop, joint-3
-// travel on the line task). Usage: ksom_experiment N_LATTICE PATTERNS SEEDS [W3] [mid|home]
-// Overrides of the schedule for the study, by environment: ANOISE (a_noise),
-// SIG0 (initial σ = σ'), EPS0, EPSP0 (initial ε, ε'), MAXCORR, CLAMPN=1,
-// IKSTART=1 (start Table 3 from a home-seeded inverse kinematics instead of the
-// map's own joints), DIAG=1 (quality every 5 % of the run), TRACE=1 (servo steps).
-// The defaults are TrainingSettings' (not config/controller.yaml's): pass
-// ANOISE=0.003 and `home` for the configured setup.
+// Issue 14's kinematic study (no LCM): the ksom servo laws against the exact
+// model Jacobian on seed 1's tasks and on random tasks inside Table 2, both
+// maps, several training seeds; median and worst over the seeds.
+//
+// The plant is the rig's measurement path in the kinematic loop: features at
+// 30 Hz, 40 ms late, N(0, 0.03²) px noise per coordinate; the law gets the
+// current joints. Every task starts at the rig's home pose and first
+// approaches its start point for 10 s with the same law (as the rig's
+// scenario does), then runs. Scores: line/ellipse r.m.s. of |tip − target| (mm)
+// after the first 10 % of the task; positioning r.m.s. of the true pixel
+// error (norm over the four stereo coordinates, no noise) over the last 1 s of
+// 30 s; joint-3 travel over the task.
+//
+// usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--sweep] [--diagnose DIR] [--quiet]
+//   --sweep       also the ablations of the continuous map and the null-space pull
+//   --diagnose D  write the diagnosis curves of the paper's line and ellipse
+//                 (seed 1, each law, both maps) as CSV files into D
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <string>
 
 #include "controller/analysis.hpp"
+#include "controller/cli.hpp"
 #include "controller/laws.hpp"
+#include "controller/prng.hpp"
+#include "controller/settings.hpp"
 #include "controller/training.hpp"
 
 using namespace ctrl;
 
-int main(int argc, char** argv) {
-  const int n = argc > 1 ? std::atoi(argv[1]) : 5;
-  const long patterns = argc > 2 ? std::atol(argv[2]) : 50000;
-  const int seeds = argc > 3 ? std::atoi(argv[3]) : 3;
-  const double w3 = argc > 4 ? std::atof(argv[4]) : 1.0;
-  const std::string init = argc > 5 ? argv[5] : "mid";
-  const rig::Rig rig = rig::load_rig("powercube7");
-  const StereoForwardMap fwd(rig.powercube7, rig.cameras);
-  const Eigen::Vector3d p0(-0.1, 0.55, 0.15), p1(0.1, 0.75, 0.35);
-  for (int seed = 1; seed <= seeds; ++seed) {
-    TrainingSettings s;
-    s.lattice = {n, n, n};
-    s.patterns = patterns;
-    s.seed = seed;
-    s.weights[2] = w3;
-    s.theta_init = init;
-    if (getenv("ANOISE")) s.init.a_noise = atof(getenv("ANOISE"));
-    if (getenv("SIG0")) s.schedule.sigma.initial = s.schedule.sigma_prime.initial = atof(getenv("SIG0"));
-    if (getenv("EPSP0")) s.schedule.epsilon_prime.initial = atof(getenv("EPSP0"));
-    if (getenv("MAXCORR")) s.schedule.max_correction_rad = atof(getenv("MAXCORR"));
-    if (getenv("CLAMPN")) s.schedule.clamp_nodes = true;
-    if (getenv("EPS0")) s.schedule.epsilon.initial = atof(getenv("EPS0"));
-    TrainingStats st;
-    const auto t0 = std::chrono::steady_clock::now();
-    auto diag = [&](std::int64_t done, std::int64_t, const KsomModel& mm) {
-      std::vector<double> e; int atlim = 0; double anorm = 0;
-      const Vec6 lo = joint_min(rig.powercube7), hi = joint_max(rig.powercube7);
-      for (int idx = 0; idx < mm.size(); ++idx) { e.push_back(centre_error(mm, fwd, idx, 0.5).fine_px);
-        for (int j = 0; j < 6; ++j) atlim += (mm.theta[idx][j] <= lo[j] + 0.01 || mm.theta[idx][j] >= hi[j] - 0.01);
-        anorm += mm.A[idx].norm(); }
-      std::sort(e.begin(), e.end());
-      std::printf("   %7ld med %.1f px max %.1f  at-limit %d  |A| %.4f\n", (long)done, e[e.size()/2], e.back(), atlim, anorm / mm.size());
-    };
-    const KsomModel m = getenv("DIAG") ? train_ksom(fwd, rig.workspace, s, &st, diag, patterns / 20) : train_ksom(fwd, rig.workspace, s, &st);
-    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    int interior = 0, good = 0;
-    std::vector<double> errs;
-    for (int idx = 0; idx < m.size(); ++idx) {
-      const auto c = m.lattice.coords(idx);
-      errs.push_back(centre_error(m, fwd, idx, 0.5).fine_mm);
-      if (c[0] == 0 || c[1] == 0 || c[2] == 0 || c[0] == n - 1 || c[1] == n - 1 || c[2] == n - 1) continue;
-      ++interior;
-      const auto ev = node_eigenvalues(m, fwd, idx, 0.5);
-      bool ok = true;
-      for (int k = 1; k < 4; ++k) ok &= std::abs(ev[k] - 1.0) < 0.2;
-      if (idx == centre_node(m.lattice)) std::printf("centre ev %.3f%+.3fi %.3f%+.3fi %.3f%+.3fi %.3f%+.3fi\n", ev[0].real(), ev[0].imag(), ev[1].real(), ev[1].imag(), ev[2].real(), ev[2].imag(), ev[3].real(), ev[3].imag());
-      good += ok;
-    }
-    std::sort(errs.begin(), errs.end());
-    KsomServoMap map(m, 0.5);
-    int prev = -1;
-    auto map_joints = [&](const Eigen::Vector3d& p) {
-      const Vec4 u = fwd.project(p);
-      const int win = nearest_node(m.w, u);
-      Vec6 q = m.theta[win] + map.inverse_jacobian(win) * (u - m.w[win]);
-      for (int it = 0; it < 5; ++it) q += map.inverse_jacobian(win) * (u - fwd(q));
-      return q;
-    };
-    const Vec6 q0 = getenv("IKSTART") ? joints_for_point(fwd, p0, rig.powercube7.home.head<6>()) : map_joints(p0);
-    auto law = [&](const Vec6&, const Vec4& uc, const Vec4& ut, const Vec4&) {
-      auto o = ksom_law(map, uc, ut, Vec4::Zero(), 1.0, prev);
-      prev = o.winner;
-      if (getenv("TRACE")) { auto c = m.lattice.coords(o.winner); auto ev = node_eigenvalues(m, fwd, o.winner, 0.5); std::printf("  e %.2f win %d,%d,%d ev %.2f %.2f %.2f %.2f\n", (ut-uc).norm(), c[0],c[1],c[2], ev[0].real(), ev[1].real(), ev[2].real(), ev[3].real()); }
-      return o.qdot;
-    };
-    const ServoRun pos = run_servo(fwd, q0, [&](double) { return p1; }, law, 0.1, 300);
-    auto ibvs = [&](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4&) {
-      return ibvs_global_law(fwd, q, ut - uc, Vec4::Zero(), 1.0, m.w_inv_sqrt());
-    };
-    const ServoRun posi = run_servo(fwd, q0, [&](double) { return p1; }, ibvs, 0.1, 300);
-    std::printf("ibvs final %.3g px start %.1f; ksom err at steps 0,1,2,5,10,20: %.1f %.1f %.1f %.1f %.1f %.1f\n", posi.error_px.back(), posi.error_px[0],
-      pos.error_px[0], pos.error_px[1], pos.error_px[2], pos.error_px[5], pos.error_px[10], pos.error_px[20]);
-    // line task: start at line start, track at 0.02 m/s
-    const Eigen::Vector3d la(0.3, 0.7, 0.05), lb(-0.2, 0.6, 0.28);
-    const double len = (lb - la).norm(), T = len / 0.02;
-    const Vec6 ql = map_joints(la);
-    prev = -1;
-    auto lawff = [&](const Vec6&, const Vec4& uc, const Vec4& ut, const Vec4& ud) {
-      auto o = ksom_law(map, uc, ut, ud, 1.0, prev);
-      prev = o.winner;
-      return o.qdot;
-    };
-    // settle on the start first with the map, then track
-    const ServoRun line = run_servo(
-        fwd, ql, [&](double t) { return la + (lb - la) * std::clamp(t / T, 0.0, 1.0); }, lawff, 0.1, int(T / 0.1) + 50);
-    double rms = 0;
-    for (double e : line.error_mm) rms += e * e;
-    rms = std::sqrt(rms / line.error_mm.size());
-    std::printf("seed %d: %.2fs kept %.3f  interior ev ok %d/%d  centre mm med %.1f max %.1f  pos final %.3f px (max %.1f)  line rms %.2f mm j3 travel %.4f rad tail %.2f\n",
-                seed, secs, double(st.patterns) / st.tried, good, interior, errs[errs.size() / 2], errs.back(),
-                pos.error_px.back(), *std::max_element(pos.error_px.begin(), pos.error_px.end()), rms, line.travel[2],
-                st.mean_error_last_px);
+namespace {
+
+struct Task {
+  std::string name, group;  // group: line, ellipse, positioning (for the score)
+  std::function<Eigen::Vector3d(double)> target;
+  Eigen::Vector3d start;
+  double duration = 0;
+};
+
+struct Law {
+  std::string name;
+  bool model = false;      // ibvs-global: the exact model Jacobian (reference only)
+  bool feed_forward = true;
+  KsomServoOptions options;
+};
+
+struct Score {
+  double value = 0;        // mm (line, ellipse) or px (positioning)
+  double j3_travel = 0;    // rad
+};
+
+Eigen::Vector3d vec3(const YAML::Node& n) { return {n[0].as<double>(), n[1].as<double>(), n[2].as<double>()}; }
+
+std::vector<Task> make_tasks(const rig::Rig& rig) {
+  const YAML::Node t = rig.raw["tasks"];
+  std::vector<Task> out;
+  const Eigen::Vector3d p0 = vec3(t["positioning"]["start"]), p1 = vec3(t["positioning"]["goal"]);
+  auto line = [](const std::string& name, const Eigen::Vector3d& a, const Eigen::Vector3d& b, double speed) {
+    const double T = (b - a).norm() / speed;
+    return Task{name, "line", [a, b, T](double s) { return Eigen::Vector3d(a + (b - a) * std::clamp(s / T, 0.0, 1.0)); },
+                a, T};
+  };
+  const double speed = t["line"]["speed_m_s"].as<double>();
+  out.push_back(line("line", vec3(t["line"]["from"]), vec3(t["line"]["to"]), speed));
+  const double ea = t["ellipse"]["a"].as<double>(), eb = t["ellipse"]["b"].as<double>();
+  const double ey0 = t["ellipse"]["y0"].as<double>(), ez0 = t["ellipse"]["z0"].as<double>();
+  const double period = t["ellipse"]["period_s"].as<double>();
+  auto ellipse = [=](double s) {
+    const double a = 2 * M_PI * s / period;
+    return Eigen::Vector3d(ea * std::sin(a), ey0 + eb * std::cos(a), ez0);
+  };
+  out.push_back({"ellipse", "ellipse", ellipse, ellipse(0), period});
+  out.push_back({"positioning", "positioning", [p1](double) { return p1; }, p0, 30});
+  // Random tasks inside Table 2 (shrunk by 10 % per side), fixed seed 14.
+  Prng prng(14);
+  const Eigen::Vector3d lo = rig.workspace.min + 0.1 * (rig.workspace.max - rig.workspace.min);
+  const Eigen::Vector3d hi = rig.workspace.max - 0.1 * (rig.workspace.max - rig.workspace.min);
+  auto point = [&] {
+    Eigen::Vector3d p;
+    for (int i = 0; i < 3; ++i) p[i] = prng.uniform(lo[i], hi[i]);
+    return p;
+  };
+  for (int n = 1; n <= 3; ++n) {
+    Eigen::Vector3d a, b;
+    do { a = point(); b = point(); } while ((b - a).norm() < 0.2);
+    out.push_back(line("rline" + std::to_string(n), a, b, speed));
   }
+  for (int n = 1; n <= 3; ++n) {
+    Eigen::Vector3d a, b;
+    do { a = point(); b = point(); } while ((b - a).norm() < 0.15);
+    out.push_back({"rpos" + std::to_string(n), "positioning", [b](double) { return b; }, a, 30});
+  }
+  return out;
+}
+
+constexpr double kDt = 1.0 / 30, kDelay = 0.040, kNoise = 0.03, kApproach = 10;
+
+struct Runner {
+  const rig::Rig& rig;
+  const StereoForwardMap& fwd;
+  double kp;
+
+  // The approach from home, then the task; returns the task's run.
+  ServoRun run(const KsomModel& m, const KsomServoMap& map, const Law& law, const Task& task,
+               std::uint64_t noise_seed) const {
+    int winner = -1;
+    auto velocity = [&](bool ff) {
+      return [&, ff](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) -> Vec6 {
+        const Vec4 udot = ff ? ud : Vec4::Zero();
+        if (law.model) return ibvs_global_law(fwd, q, ut - uc, udot, kp, m.w_inv_sqrt());
+        const KsomLawOutput o = ksom_law(map, law.options, uc, ut, udot, kp, winner, &q);
+        winner = o.winner;
+        return o.qdot;
+      };
+    };
+    PlantOptions plant{kDelay, kNoise, noise_seed};
+    const Eigen::Vector3d start = task.start;
+    const ServoRun approach = run_servo(fwd, rig.powercube7.home.head<6>(), [start](double) { return start; },
+                                        velocity(false), kDt, int(kApproach / kDt), plant);
+    plant.seed += 1000;
+    return run_servo(fwd, approach.q_final, task.target, velocity(law.feed_forward && task.group != "positioning"), kDt,
+                     int(task.duration / kDt), plant);
+  }
+
+  Score score(const Task& task, const ServoRun& r) const {
+    Score s;
+    s.j3_travel = r.travel[2];
+    double sum = 0;
+    size_t first = task.group == "positioning" ? r.error_px.size() - size_t(1 / kDt) : r.error_mm.size() / 10;
+    for (size_t i = first; i < r.error_px.size(); ++i) {
+      const double e = task.group == "positioning" ? r.error_px[i] : r.error_mm[i];
+      sum += e * e;
+    }
+    s.value = std::sqrt(sum / double(r.error_px.size() - first));
+    return s;
+  }
+};
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+std::string fmt(double v, bool px) {
+  char b[32];
+  if (!std::isfinite(v) || v > 1e4) return "div.";
+  std::snprintf(b, sizeof b, px ? "%.3f" : (v < 10 ? "%.2f" : "%.1f"), v);
+  return b;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir;
+  bool sweep = false, quiet = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--sweep") sweep = true;
+    else if (a == "--quiet") quiet = true;
+    else if (!take_option(argc, argv, i, "--seeds", &seeds_opt) && !take_option(argc, argv, i, "--patterns", &patterns_opt) &&
+             !take_option(argc, argv, i, "--kp", &kp_opt) && !take_option(argc, argv, i, "--diagnose", &diagnose_dir)) {
+      std::fprintf(stderr, "usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--sweep] [--diagnose DIR] [--quiet]\n");
+      return 2;
+    }
+  }
+  const rig::Rig rig = rig::load_rig("powercube7");
+  const ArmSettings settings = load_arm_settings(rig, rig::process_config("controller", "powercube7"));
+  const StereoForwardMap fwd(rig.powercube7, rig.cameras);
+  const int seeds = int(parse_integer(seeds_opt, "--seeds"));
+  const double kp = kp_opt.empty() ? settings.kp : parse_numbers(kp_opt, "--kp").at(0);
+  const std::vector<Task> tasks = make_tasks(rig);
+  const Runner runner{rig, fwd, kp};
+
+  // The laws. Continuous map and pull settings: DESIGN.md §5's prototype, then the sweep.
+  KsomServoOptions cont;
+  cont.continuous = true;
+  KsomServoOptions lat_pull;
+  lat_pull.null_gain = 3;
+  KsomServoOptions cont_pull = cont;
+  cont_pull.null_gain = 3;
+  std::vector<Law> laws = {
+      {"paper (P, winner's ΣhA)", false, false, {}},
+      {"paper + ff", false, true, {}},
+      {"continuous + ff", false, true, cont},
+      {"winner + pull + ff", false, true, lat_pull},
+      {"continuous + pull + ff", false, true, cont_pull},
+      {"ibvs-global-ff (model, reference)", true, true, {}},
+  };
+  if (sweep) {
+    for (double kn : {0.3, 1.0, 10.0}) {
+      KsomServoOptions o = cont_pull;
+      o.null_gain = kn;
+      laws.push_back({"sweep: K_n = " + fmt(kn, false), false, true, o});
+    }
+    for (int k : {4, 8, 32}) {
+      KsomServoOptions o = cont_pull;
+      o.neighbours = k;
+      laws.push_back({"sweep: k = " + std::to_string(k), false, true, o});
+    }
+    for (double rho : {0.25, 1.0}) {
+      KsomServoOptions o = cont_pull;
+      o.rho = rho;
+      laws.push_back({"sweep: rho = " + fmt(rho, false), false, true, o});
+    }
+    {
+      KsomServoOptions o = cont_pull;
+      o.null_rank = 4;
+      laws.push_back({"sweep: null_rank = 4", false, true, o});
+    }
+  }
+
+  // Train the maps once (each seed, both W).
+  struct Trained {
+    double w3;
+    int seed;
+    KsomModel model;
+  };
+  std::vector<Trained> maps;
+  for (double w3 : {1.0, 100.0})
+    for (int seed = 1; seed <= seeds; ++seed) {
+      TrainingSettings t = settings.training;
+      t.weights[2] = w3;
+      t.seed = seed;
+      if (!patterns_opt.empty()) t.patterns = parse_integer(patterns_opt, "--patterns");
+      const auto t0 = std::chrono::steady_clock::now();
+      maps.push_back({w3, seed, train_ksom(fwd, rig.workspace, t)});
+      if (!quiet)
+        std::fprintf(stderr, "trained W3=%g seed %d in %.1f s\n", w3, seed,
+                     std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    }
+
+  // results[law][w3][task] = per-seed scores
+  std::map<std::string, std::map<double, std::map<std::string, std::vector<Score>>>> res;
+  for (const Trained& tm : maps) {
+    for (const Law& law : laws) {
+      const KsomServoMap map(tm.model, settings.servo_sigma, law.options.null_rank);
+      for (const Task& task : tasks) {
+        const ServoRun r = runner.run(tm.model, map, law, task, 100 * tm.seed + 7);
+        res[law.name][tm.w3][task.name].push_back(runner.score(task, r));
+        if (!diagnose_dir.empty() && tm.seed == 1 && (task.name == "line" || task.name == "ellipse") &&
+            law.name.rfind("sweep", 0) != 0) {
+          std::filesystem::create_directories(diagnose_dir);
+          std::string slug;
+          for (char c : law.name) slug += std::isalnum(static_cast<unsigned char>(c)) ? c : '_';
+          const std::string path = diagnose_dir + "/diag_w" + std::to_string(int(tm.w3)) + "_" + task.name + "_" +
+                                   slug.substr(0, 24) + ".csv";
+          std::ofstream f(path);
+          f << "# law: " << law.name << "; W3 " << tm.w3 << "; training seed 1; task " << task.name
+            << "; kinematic plant (30 Hz, 40 ms, 0.03 px)\n";
+          f << "t_s,error_px,error_mm,winner,inverse_error_actual,inverse_error_node,drift_rad,a_jump\n";
+          const auto rows = diagnose(fwd, map, law.options, r);
+          for (size_t k = 0; k < rows.size(); ++k) {
+            const auto& d = rows[k];
+            char line[256];
+            std::snprintf(line, sizeof line, "%.4f,%.5f,%.4f,%d,%.5f,%.5f,%.5f,%.5f\n", k * kDt, d.error_px, d.error_mm,
+                          d.winner, d.inverse_error_actual, d.inverse_error_node, d.drift_rad, d.a_jump);
+            f << line;
+          }
+        }
+      }
+    }
+  }
+
+  std::printf("ksom_experiment: %d training seeds per map, %lld patterns, 7x7x7, kp %.2f s^-1, 30 Hz, %.0f ms delay, "
+              "%.2f px noise\n", seeds, static_cast<long long>(maps[0].model.size() ? (patterns_opt.empty() ? settings.training.patterns : parse_integer(patterns_opt, "--patterns")) : 0),
+              kp, kDelay * 1000, kNoise);
+  std::printf("cells: median / worst over the seeds; line, ellipse: r.m.s. mm; positioning: r.m.s. px (norm of the 4 stereo "
+              "coordinates, true features) over the last 1 s; * = some seed above 2x the median\n\n");
+  std::printf("| law | W | line | ellipse | positioning | rline1 | rline2 | rline3 | rpos1 | rpos2 | rpos3 | j3 travel pos. (rad) |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  for (const Law& law : laws)
+    for (double w3 : {1.0, 100.0}) {
+      std::printf("| %s | %s |", law.name.c_str(), w3 == 1 ? "I" : "W3=100");
+      for (const Task& task : tasks) {
+        std::vector<double> v;
+        for (const Score& s : res[law.name][w3][task.name]) v.push_back(s.value);
+        const double med = median(v), worst = *std::max_element(v.begin(), v.end());
+        const bool px = task.group == "positioning";
+        std::printf(" %s / %s%s |", fmt(med, px).c_str(), fmt(worst, px).c_str(), worst > 2 * med ? "*" : "");
+      }
+      std::vector<double> j3;
+      for (const Score& s : res[law.name][w3]["positioning"]) j3.push_back(s.j3_travel);
+      std::printf(" %.4f |\n", median(j3));
+    }
+  return 0;
 }

@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "controller/laws.hpp"
+#include "controller/prng.hpp"
 
 namespace ctrl {
 
@@ -76,20 +77,37 @@ Vec6 joints_for_point(const StereoForwardMap& forward, const Eigen::Vector3d& p,
 
 ServoRun run_servo(const StereoForwardMap& forward, const Vec6& q0,
                    const std::function<Eigen::Vector3d(double t)>& target_point, const VelocityLaw& law,
-                   double dt, int steps) {
+                   double dt, int steps, const PlantOptions& plant) {
   const auto& robot = forward.robot();
   const Vec6 lo = joint_min(robot), hi = joint_max(robot);
   Vec6 vmax;
   for (int i = 0; i < 6; ++i) vmax[i] = robot.joints[i].max_velocity;
+  Prng noise(plant.seed);
   ServoRun run;
+  run.q.reserve(steps);
   Vec6 q = q0;
   for (int k = 0; k < steps; ++k) {
     const double t = k * dt;
     const Eigen::Vector3d pt = target_point(t);
-    const Vec4 u_t = forward.project(pt);
-    const Vec4 udot_t = (forward.project(target_point(t + dt)) - u_t) / dt;
-    const Vec4 u_c = forward(q);
-    run.error_px.push_back((u_t - u_c).norm());
+    // The target LED is in the same (late) image as the tip.
+    const double t_image = std::max(0.0, t - plant.delay_s);
+    Vec4 u_t = forward.project(target_point(t_image));
+    const Vec4 udot_t = (forward.project(target_point(t_image + dt)) - u_t) / dt;
+    run.q.push_back(q);
+    // Joints of the image: q(t − delay), linear between the steps (constant velocity per step).
+    const double back = plant.delay_s / dt;
+    const int whole = static_cast<int>(std::floor(back));
+    const double frac = back - whole;
+    auto q_at = [&](int i) { return run.q[std::clamp(i, 0, k)]; };
+    const Vec6 q_seen = (1 - frac) * q_at(k - whole) + frac * q_at(k - whole - 1);
+    Vec4 u_c = forward(q_seen);
+    if (plant.noise_px > 0)
+      for (int i = 0; i < 4; ++i) {
+        u_c[i] += plant.noise_px * noise.normal();
+        u_t[i] += plant.noise_px * noise.normal();
+      }
+    run.u_seen.push_back(u_c);
+    run.error_px.push_back((forward.project(pt) - forward(q)).norm());
     run.error_mm.push_back(1000 * (pt - tip_position(robot, q)).norm());
     const Vec6 qdot = saturate_uniform(law(q, u_c, u_t, udot_t), vmax);
     const Vec6 q_next = (q + qdot * dt).cwiseMax(lo).cwiseMin(hi);
@@ -98,6 +116,35 @@ ServoRun run_servo(const StereoForwardMap& forward, const Vec6& q0,
   }
   run.q_final = q;
   return run;
+}
+
+std::vector<DiagnosisRow> diagnose(const StereoForwardMap& forward, const KsomServoMap& map,
+                                   const KsomServoOptions& options, const ServoRun& run) {
+  std::vector<DiagnosisRow> rows;
+  const Vec6 wis = map.model().w_inv_sqrt();
+  auto inverse_error = [&](const Vec6& q, const Mat64& a) {
+    const Mat46 lj = forward.image_jacobian(q);
+    const Eigen::Matrix4d p = lj * weighted_pseudo_inverse(lj, wis);
+    return Eigen::JacobiSVD<Eigen::Matrix4d>(lj * a - p).singularValues()[0];
+  };
+  int previous = -1;
+  Mat64 a_previous = Mat64::Zero();
+  KsomBlend b;
+  for (size_t k = 0; k < run.q.size(); ++k) {
+    DiagnosisRow r;
+    r.error_px = run.error_px[k];
+    r.error_mm = run.error_mm[k];
+    map.blend(run.u_seen[k], previous, options, b, true);
+    r.winner = b.winner;
+    r.inverse_error_actual = inverse_error(run.q[k], b.A);
+    r.inverse_error_node = inverse_error(map.model().theta[b.winner], b.A);
+    r.drift_rad = (run.q[k] - b.theta_map).norm();
+    if (previous >= 0 && b.winner != previous) r.a_jump = (b.A - a_previous).norm() / std::max(1e-300, a_previous.norm());
+    previous = b.winner;
+    a_previous = b.A;
+    rows.push_back(r);
+  }
+  return rows;
 }
 
 }  // namespace ctrl

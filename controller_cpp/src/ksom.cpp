@@ -138,14 +138,27 @@ Mat64 blended_a(const KsomModel& model, int centre, double sigma, double h_cutof
   return sum / s;
 }
 
-KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma) : model_(model) {
+KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_rank) : model_(model) {
+  if (null_rank < 0 || null_rank > 4) throw std::invalid_argument("ksom servo: null_rank must be 0..4");
   const int n = model.size();
   const Vec6 wis = model.w_inv_sqrt();
+  const Vec6 ws = wis.cwiseInverse();
   blended_.resize(n);
+  null_.resize(n);
+  offset_.resize(n);
   lattice_neighbours_.resize(n);
   by_distance_.resize(n);
+  std::vector<double> spacings;
   for (int idx = 0; idx < n; ++idx) {
-    blended_[idx] = wis.asDiagonal() * blended_a(model, idx, servo_sigma);
+    const Mat64 scaled = blended_a(model, idx, servo_sigma);
+    blended_[idx] = wis.asDiagonal() * scaled;
+    // Projector onto the complement of the range of the scaled Ā_γ (the W
+    // metric), mapped back to joints: computed once per node, never per step.
+    const Eigen::JacobiSVD<Mat64> svd(scaled, Eigen::ComputeFullU);
+    const Eigen::Matrix<double, 6, Eigen::Dynamic> ur = svd.matrixU().leftCols(null_rank);
+    const Mat66 ns = Mat66::Identity() - ur * ur.transpose();
+    null_[idx] = wis.asDiagonal() * ns * ws.asDiagonal();
+    offset_[idx] = model.theta[idx] - blended_[idx] * model.w[idx];
     const auto c = model.lattice.coords(idx);
     for (int axis = 0; axis < 3; ++axis)
       for (int step : {-1, 1}) {
@@ -154,12 +167,116 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma) : model_(
         if (g[0] < 0 || g[1] < 0 || g[2] < 0 || g[0] >= model.lattice.nx || g[1] >= model.lattice.ny ||
             g[2] >= model.lattice.nz)
           continue;
-        lattice_neighbours_[idx].push_back(model.lattice.index(g[0], g[1], g[2]));
+        const int j = model.lattice.index(g[0], g[1], g[2]);
+        lattice_neighbours_[idx].push_back(j);
+        if (j > idx) spacings.push_back((model.w[j] - model.w[idx]).norm());
       }
     auto& list = by_distance_[idx];
     list.reserve(n);
     for (int j = 0; j < n; ++j) list.emplace_back((model.w[j] - model.w[idx]).norm(), j);
     std::sort(list.begin(), list.end());
+  }
+  if (!spacings.empty()) {
+    std::nth_element(spacings.begin(), spacings.begin() + spacings.size() / 2, spacings.end());
+    spacing_ = std::max(1e-9, spacings[spacings.size() / 2]);
+  }
+  scratch_.reserve(n);
+}
+
+void KsomServoMap::nearest(const Vec4& u, int start, int k, std::vector<std::pair<double, int>>& out) const {
+  const auto& w = model_.w;
+  const int n = model_.size();
+  const size_t want = static_cast<size_t>(std::clamp(k + 1, 1, n));
+  out.clear();
+  if (start < 0 || start >= n) {
+    for (int j = 0; j < n; ++j) out.emplace_back((w[j] - u).norm(), j);
+    std::partial_sort(out.begin(), out.begin() + want, out.end());
+    out.resize(want);
+    examined_ = n;
+    return;
+  }
+  // Anchor: descend over lattice neighbours from `start` (a good anchor keeps the scan short).
+  int a = start;
+  double da2 = (w[a] - u).squaredNorm();
+  int examined = 1;
+  for (bool moved = true; moved;) {
+    moved = false;
+    for (int j : lattice_neighbours_[a]) {
+      const double d = (w[j] - u).squaredNorm();
+      ++examined;
+      if (d < da2) {
+        da2 = d;
+        a = j;
+        moved = true;
+      }
+    }
+  }
+  const double da = std::sqrt(da2);
+  // Any node j among the k+1 nearest has |w_j − u| <= D (the current (k+1)-th
+  // distance), so |w_j − w_a| <= D + |u − w_a|: scanning a's list up to that bound is exact.
+  for (const auto& [dist, j] : by_distance_[a]) {
+    if (out.size() == want && dist > da + out.back().first) break;
+    const double d = (w[j] - u).norm();
+    ++examined;
+    if (out.size() < want) {
+      out.emplace_back(d, j);
+    } else if (d < out.back().first) {
+      out.back() = {d, j};
+    } else {
+      continue;
+    }
+    for (size_t i = out.size() - 1; i > 0 && out[i] < out[i - 1]; --i) std::swap(out[i], out[i - 1]);
+  }
+  examined_ = examined;
+}
+
+void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, KsomBlend& out,
+                         bool with_null) const {
+  const bool need_null = with_null || o.null_gain > 0;
+  if (!o.continuous) {
+    out.winner = winner(u, start);
+    out.A = blended_[out.winner];
+    out.N = null_[out.winner];
+    out.theta_map = offset_[out.winner] + out.A * u;
+    out.nodes = 1;
+    return;
+  }
+  nearest(u, start, o.neighbours, scratch_);
+  out.winner = scratch_.front().second;
+  const double rho = o.rho * spacing_;
+  const double c = -1 / (2 * rho * rho);
+  const size_t k = std::min<size_t>(scratch_.size(), std::max(1, o.neighbours));
+  const double base = scratch_.size() > k ? std::exp(c * scratch_[k].first * scratch_[k].first) : 0.0;
+  double s = 0;
+  out.A.setZero();
+  out.N.setZero();
+  Vec6 offset = Vec6::Zero();
+  out.nodes = 0;
+  for (size_t i = 0; i < k; ++i) {
+    const double d = scratch_[i].first;
+    const double h = std::exp(c * d * d) - base;
+    if (h <= 0) continue;
+    const int j = scratch_[i].second;
+    s += h;
+    ++out.nodes;
+    out.A.noalias() += h * blended_[j];
+    if (need_null) {
+      out.N.noalias() += h * null_[j];
+      offset.noalias() += h * offset_[j];
+    }
+  }
+  if (s <= 0 || !std::isfinite(s)) {  // k+1 nodes at one distance: the winner alone
+    out.A = blended_[out.winner];
+    out.N = null_[out.winner];
+    out.theta_map = offset_[out.winner] + out.A * u;
+    out.nodes = 1;
+    return;
+  }
+  const double inv = 1 / s;
+  out.A *= inv;
+  if (need_null) {
+    out.N *= inv;
+    out.theta_map.noalias() = inv * offset + out.A * u;
   }
 }
 

@@ -24,6 +24,20 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const Vec4& u_c, const Vec4& u_t
   return out;
 }
 
+KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options, const Vec4& u_c,
+                       const Vec4& u_t, const Vec4& udot_t, double kp, int previous_winner, const Vec6* q) {
+  KsomBlend b;
+  const bool pull = options.null_gain > 0 && q != nullptr;
+  KsomServoOptions o = options;
+  if (!pull) o.null_gain = 0;
+  map.blend(u_c, previous_winner, o, b);
+  KsomLawOutput out;
+  out.winner = b.winner;
+  out.qdot.noalias() = b.A * (udot_t + kp * (u_t - u_c));
+  if (pull) out.qdot.noalias() += options.null_gain * (b.N * (b.theta_map - *q));
+  return out;
+}
+
 Mat64 weighted_pseudo_inverse(const Mat46& lj, const Vec6& w_inv_sqrt) {
   const Mat46 ljw = lj * w_inv_sqrt.asDiagonal();
   const Eigen::CompleteOrthogonalDecomposition<Mat46> cod(ljw);

@@ -36,13 +36,39 @@ Vec6 joints_for_point(const StereoForwardMap& forward, const Eigen::Vector3d& p,
 // joint limits), the law sees u_c = f(q) and the target of that instant.
 using VelocityLaw = std::function<Vec6(const Vec6& q, const Vec4& u_c, const Vec4& u_t, const Vec4& udot_t)>;
 struct ServoRun {
-  std::vector<double> error_px;    // |u_t − u_c| per step
+  std::vector<double> error_px;    // |u_t − f(q)| per step (true features, no delay, no noise)
   std::vector<double> error_mm;    // |tip − target point| per step
+  std::vector<Vec6> q;             // joints at each step (before the step's command)
+  std::vector<Vec4> u_seen;        // the features the law saw (delayed, noisy)
   Vec6 q_final;
   Vec6 travel = Vec6::Zero();      // Σ |Δq_i| per joint, rad
 };
+// The rig's measurement path in the kinematic loop: the law sees the tip and
+// target features of the image taken `delay_s` ago (tip joints linear between
+// steps) plus N(0, noise_px²) per coordinate of each; it gets the current
+// joints (ARM_STATUS is fresher than the image). Errors are scored at the
+// current time (true tip against true target, as the rig's scenario does).
+struct PlantOptions {
+  double delay_s = 0;
+  double noise_px = 0;
+  std::uint64_t seed = 1;
+};
 ServoRun run_servo(const StereoForwardMap& forward, const Vec6& q0,
                    const std::function<Eigen::Vector3d(double t)>& target_point, const VelocityLaw& law,
-                   double dt, int steps);
+                   double dt, int steps, const PlantOptions& plant = {});
+
+// Issue 14's diagnosis along a recorded trajectory (the model is used here
+// only, never in the law): per step the error of the learnt inverse
+// ‖LJ(θ)·Ā(u) − P(θ)‖ (P = LJ(LJ)⁺, the best any inverse can do; spectral
+// norm) at the actual joints and at the winner's θ_γ, the null-space drift
+// ‖θ − θ_map(u)‖ (rad) and the jump ‖Ā_k − Ā_{k−1}‖ / ‖Ā_{k−1}‖ when the
+// winner changes (0 otherwise).
+struct DiagnosisRow {
+  double error_px = 0, error_mm = 0;
+  int winner = -1;
+  double inverse_error_actual = 0, inverse_error_node = 0, drift_rad = 0, a_jump = 0;
+};
+std::vector<DiagnosisRow> diagnose(const StereoForwardMap& forward, const KsomServoMap& map,
+                                   const KsomServoOptions& options, const ServoRun& run);
 
 }  // namespace ctrl

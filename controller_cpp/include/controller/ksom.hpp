@@ -14,6 +14,7 @@ namespace ctrl {
 using Vec4 = Eigen::Matrix<double, 4, 1>;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
 using Mat64 = Eigen::Matrix<double, 6, 4>;
+using Mat66 = Eigen::Matrix<double, 6, 6>;
 
 // A 3-D lattice of nodes; node index = (i * ny + j) * nz + k, coordinates 0-based.
 struct Lattice {
@@ -110,12 +111,39 @@ int nearest_node(const std::vector<Vec4>& w, const Vec4& u);
 // Σ_γ h_γ A_γ / s around `centre` with h_γ = exp(-|centre - γ|² / 2σ²) (scaled space).
 Mat64 blended_a(const KsomModel& model, int centre, double sigma, double h_cutoff = 1e-6);
 
+// How the servo reads the map (issue 14). Defaults: the paper-literal law.
+struct KsomServoOptions {
+  // false: Ā = the winner's precomputed W^{-1/2} s⁻¹ Σ h A (piecewise constant).
+  // true: Ā(u) = Σ_γ h_γ(u) Ā_γ / Σ h over the `neighbours` nearest nodes with
+  // h_γ = exp(-d_γ²/2ρ²) − exp(-d_{k+1}²/2ρ²), d_γ = |u − w_γ|, ρ = rho × node
+  // spacing: continuous in u (a node enters and leaves the set with weight 0).
+  bool continuous = false;
+  int neighbours = 16;
+  double rho = 0.5;           // × median distance between lattice-neighbour centres
+  // Null-space pull θ̇ += K_n N(u) (θ_map(u) − θ) towards the coarse move of
+  // Eq. (28); N blended like Ā from per-node projectors. 0: off.
+  double null_gain = 0;       // s⁻¹
+  int null_rank = 3;          // rank of Ā_γ whose complement N_γ projects on (3: LJ is rank 3)
+};
+
+// The map blended at one input: Ā (rad/px), N (projector onto the map's null
+// space in the W metric) and θ_map (the coarse move), plus the nodes used.
+struct KsomBlend {
+  int winner = -1;
+  Mat64 A = Mat64::Zero();
+  Mat66 N = Mat66::Zero();
+  Vec6 theta_map = Vec6::Zero();
+  int nodes = 0;              // nodes with weight > 0
+};
+
 // The servo's view of a trained model: per winner the blended inverse Jacobian
 // W^{-1/2} s⁻¹ Σ h A (precomputed, since after training h depends on the winner
-// only), and an exact nearest-node search that starts from the previous winner.
+// only), per node the null-space projector I − Ā_γĀ_γ⁺ in the W metric and the
+// offset of the linear coarse move, and exact searches that start from the
+// previous winner. Nothing here is computed from a robot or camera model.
 class KsomServoMap {
  public:
-  KsomServoMap(const KsomModel& model, double servo_sigma);
+  KsomServoMap(const KsomModel& model, double servo_sigma, int null_rank = 3);
 
   // Exact nearest node: a descent over lattice neighbours from `start`, then a
   // check of every node within twice the found distance (Orchard's bound,
@@ -123,17 +151,36 @@ class KsomServoMap {
   int winner(const Vec4& u, int start) const;
   // W^{-1/2} s⁻¹ Σ h A at a winner: joint motion per image motion, rad/px.
   const Mat64& inverse_jacobian(int winner) const { return blended_[winner]; }
+  // W^{-1/2}(I − U_r U_rᵀ)W^{1/2}, U_r the first r left singular vectors of the
+  // scaled s⁻¹ΣhA at the node: Ā_γ N_γ-free directions, LJ·N ≈ 0 if Ā ≈ (LJ)⁺.
+  const Mat66& null_projector(int node) const { return null_[node]; }
+  // θ_map(u) = θ_γ + Ā_γ (u − w_γ) = offset_γ + Ā_γ u (linear coarse move at one node).
+  const Vec6& coarse_offset(int node) const { return offset_[node]; }
+  // The k nearest nodes to u, exact, ascending distance (warm-started from
+  // `start` by the triangle inequality; start < 0: brute force). k+1 are
+  // returned when available (the (k+1)-th sets the kernel's zero).
+  void nearest(const Vec4& u, int start, int k, std::vector<std::pair<double, int>>& out) const;
+  // Ā, N, θ_map at u (continuous or winner-only, per `options`); N and θ_map
+  // only when the pull is on or `with_null` (diagnostics).
+  void blend(const Vec4& u, int start, const KsomServoOptions& options, KsomBlend& out,
+             bool with_null = false) const;
+  // Median distance between the centres of lattice neighbours, px.
+  double node_spacing() const { return spacing_; }
   const KsomModel& model() const { return model_; }
-  // Nodes examined by the last winner() call (diagnostics and benchmarks).
+  // Nodes examined by the last winner()/nearest() call (diagnostics and benchmarks).
   int last_examined() const { return examined_; }
 
  private:
   const KsomModel& model_;
   std::vector<Mat64> blended_;
+  std::vector<Mat66> null_;
+  std::vector<Vec6> offset_;
   std::vector<std::vector<int>> lattice_neighbours_;
   // For each node: all nodes sorted by centre distance, with that distance.
   std::vector<std::vector<std::pair<double, int>>> by_distance_;
+  double spacing_ = 1;
   mutable int examined_ = 0;
+  mutable std::vector<std::pair<double, int>> scratch_;
 };
 
 }  // namespace ctrl

@@ -29,6 +29,12 @@ struct KsomLawOutput {
 // searched from `previous_winner` (exact result for any start; -1: brute force).
 KsomLawOutput ksom_law(const KsomServoMap& map, const Vec4& u_c, const Vec4& u_t,
                        const Vec4& udot_t, double kp, int previous_winner);
+// The issue-14 law: θ̇ = Ā(u_c)(u̇_t + kp(u_t − u_c)) + K_n N(u_c)(θ_map(u_c) − q)
+// with Ā, N, θ_map from the map only (KsomServoMap::blend); q, the measured
+// joints, is needed only when options.null_gain > 0 (nullptr: no pull).
+// Default options give exactly the law above.
+KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options, const Vec4& u_c,
+                       const Vec4& u_t, const Vec4& udot_t, double kp, int previous_winner, const Vec6* q);
 
 // Moore–Penrose pseudo-inverse of the weighted image Jacobian mapped back to
 // joint space: W^{-1/2} (LJ W^{-1/2})⁺ (complete orthogonal decomposition).

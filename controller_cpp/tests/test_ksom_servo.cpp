@@ -1,0 +1,202 @@
+// Issue 14: the continuous map, the map's own null-space projector and the
+// null-space pull. The model (LJ) appears only in these tests, never in the law.
+#include <gtest/gtest.h>
+
+#include "controller/analysis.hpp"
+#include "controller/laws.hpp"
+#include "controller/prng.hpp"
+
+namespace ctrl {
+namespace {
+
+// A lattice with jittered, topology-preserving centres and random A (as a
+// badly trained map would be): the worst case for the jump at a winner change.
+KsomModel jittered_model(std::uint64_t seed) {
+  KsomModel m;
+  m.lattice = {7, 7, 7};
+  Prng prng(seed);
+  for (int idx = 0; idx < m.size(); ++idx) {
+    const auto c = m.lattice.coords(idx);
+    Vec4 w(20 + 40 * c[0], 20 + 30 * c[1], 40 * c[0] + 10 * c[2], 25 * c[2]);
+    for (int i = 0; i < 4; ++i) w[i] += 5 * prng.normal();
+    m.w.push_back(w);
+    Vec6 th;
+    for (int i = 0; i < 6; ++i) th[i] = 0.1 * prng.normal();
+    m.theta.push_back(th);
+    Mat64 a;
+    for (int i = 0; i < 24; ++i) a.data()[i] = 3e-3 * prng.normal();
+    m.A.push_back(a);
+  }
+  return m;
+}
+
+// The ideal map of the rig's model on a 5×5×5 lattice over Table 2: θ_γ by
+// inverse kinematics, w_γ = f(θ_γ), A_γ = (LJ(θ_γ) W^{-1/2})⁺ (scaled).
+struct IdealMap {
+  rig::Rig rig = rig::load_rig("powercube7");
+  StereoForwardMap fwd{rig.powercube7, rig.cameras};
+  KsomModel model;
+  explicit IdealMap(double w3) {
+    model.lattice = {5, 5, 5};
+    model.weights[2] = w3;
+    const Vec6 wis = model.w_inv_sqrt();
+    const Eigen::Vector3d lo = rig.workspace.min, hi = rig.workspace.max;
+    Vec6 seed = rig.powercube7.home.head<6>();
+    for (int idx = 0; idx < model.size(); ++idx) {
+      const auto c = model.lattice.coords(idx);
+      Eigen::Vector3d p;
+      for (int i = 0; i < 3; ++i) p[i] = lo[i] + (hi[i] - lo[i]) * (0.1 + 0.8 * c[i] / 4.0);
+      const Vec6 q = joints_for_point(fwd, p, seed);
+      model.theta.push_back(q);
+      model.w.push_back(fwd(q));
+      // Scaled A: W^{1/2} · W^{-1/2}(LJ W^{-1/2})⁺.
+      model.A.push_back(wis.cwiseInverse().asDiagonal() * weighted_pseudo_inverse(fwd.image_jacobian(q), wis));
+    }
+  }
+};
+
+double rel(const Mat64& a, const Mat64& b) { return (a - b).norm() / b.norm(); }
+
+TEST(KsomServoMap, NearestNodesAreExactFromAnyStart) {
+  const KsomModel m = jittered_model(3);
+  const KsomServoMap map(m, 0.5);
+  Prng prng(4);
+  std::vector<std::pair<double, int>> warm, brute;
+  for (int n = 0; n < 500; ++n) {
+    Vec4 u(prng.uniform(0, 260), prng.uniform(0, 200), prng.uniform(0, 300), prng.uniform(0, 150));
+    const int start = static_cast<int>(prng.uniform(0, m.size()));
+    map.nearest(u, start, 16, warm);
+    map.nearest(u, -1, 16, brute);
+    ASSERT_EQ(warm.size(), 17u);
+    for (size_t i = 0; i < warm.size(); ++i) EXPECT_DOUBLE_EQ(warm[i].first, brute[i].first);
+    EXPECT_EQ(warm[0].second, nearest_node(m.w, u));
+  }
+}
+
+// Across every winner change on random segments, a 0.01 px step changes the
+// continuous Ā by less than 0.5 % (stated bound; the map's spacing is ~40 px),
+// while the paper-literal Ā jumps by more than 10 % at most of them.
+TEST(KsomServoMap, ContinuousMapChangesLittleAcrossAWinnerChange) {
+  const KsomModel m = jittered_model(5);
+  const KsomServoMap map(m, 0.5);
+  KsomServoOptions cont;
+  cont.continuous = true;
+  const KsomServoOptions literal;
+  Prng prng(6);
+  int changes = 0, literal_jumps = 0;
+  double worst = 0;
+  KsomBlend a, b, la, lb;
+  for (int seg = 0; seg < 40; ++seg) {
+    Vec4 u(prng.uniform(60, 200), prng.uniform(50, 150), prng.uniform(80, 250), prng.uniform(30, 120));
+    Vec4 dir;
+    for (int i = 0; i < 4; ++i) dir[i] = prng.normal();
+    dir *= 0.01 / dir.norm();
+    int prev = -1;
+    map.blend(u, prev, cont, a);
+    for (int k = 0; k < 3000; ++k) {
+      const Vec4 v = u + dir;
+      map.blend(v, a.winner, cont, b);
+      if (b.winner != a.winner) {
+        ++changes;
+        worst = std::max(worst, rel(b.A, a.A));
+        map.blend(u, -1, literal, la);
+        map.blend(v, -1, literal, lb);
+        literal_jumps += rel(lb.A, la.A) > 0.1;
+      }
+      u = v;
+      a = b;
+    }
+  }
+  ASSERT_GT(changes, 20);
+  EXPECT_LT(worst, 5e-3);
+  EXPECT_GT(literal_jumps, changes / 2);
+}
+
+// The map's own projector: at a node of the ideal map, LJ·N = 0 (to rounding);
+// between nodes, blended, ‖LJ N‖ stays small against ‖LJ‖ — so the pull
+// changes the features by O(step²) + O(map error), not O(step).
+TEST(KsomServoMap, NullSpaceTermLeavesTheTaskErrorUnchangedToFirstOrder) {
+  for (double w3 : {1.0, 100.0}) {
+    IdealMap ideal(w3);
+    const KsomServoMap map(ideal.model, 0.05);  // σ 0.05: Ā_γ is the node's own A
+    for (int idx = 0; idx < ideal.model.size(); ++idx) {
+      const Mat46 lj = ideal.fwd.image_jacobian(ideal.model.theta[idx]);
+      EXPECT_LT((lj * map.null_projector(idx)).norm(), 1e-9 * lj.norm()) << "node " << idx;
+    }
+    KsomServoOptions o;
+    o.continuous = true;
+    o.null_gain = 1;
+    Prng prng(7);
+    double worst = 0;
+    for (int n = 0; n < 200; ++n) {
+      const int i = static_cast<int>(prng.uniform(0, ideal.model.size()));
+      const int j = ideal.model.lattice.index(std::min(4, ideal.model.lattice.coords(i)[0] + 1),
+                                              ideal.model.lattice.coords(i)[1], ideal.model.lattice.coords(i)[2]);
+      const Vec4 u = ideal.model.w[i] + prng.uniform() * (ideal.model.w[j] - ideal.model.w[i]);
+      KsomBlend b;
+      map.blend(u, -1, o, b);
+      const Mat46 lj = ideal.fwd.image_jacobian(b.theta_map);
+      worst = std::max(worst, (lj * b.N).norm() / (lj.norm() * b.N.norm()));
+      // First order: a small pull step moves the features by far less than a
+      // step of the same length in the worst direction would (‖LJ‖ |N d|).
+      Vec6 d;
+      for (int k = 0; k < 6; ++k) d[k] = prng.normal();
+      d *= 1e-4 / d.norm();
+      const Vec6 step = b.N * d;
+      const Vec4 moved = ideal.fwd(b.theta_map + step) - ideal.fwd(b.theta_map);
+      EXPECT_LT(moved.norm(), 0.1 * lj.norm() * step.norm() + 1e-9) << "W3 " << w3;
+    }
+    std::printf("W3 %g: worst |LJ N| / (|LJ| |N|) between nodes %.4f\n", w3, worst);
+    EXPECT_LT(worst, 0.1) << "W3 " << w3;
+  }
+}
+
+TEST(KsomLaw, DefaultOptionsAreThePaperLaw) {
+  const KsomModel m = jittered_model(8);
+  const KsomServoMap map(m, 0.5);
+  Prng prng(9);
+  const Vec6 q = Vec6::Constant(0.3);
+  for (int n = 0; n < 50; ++n) {
+    const Vec4 uc(prng.uniform(20, 260), prng.uniform(20, 200), prng.uniform(0, 300), prng.uniform(0, 150));
+    const Vec4 ut = uc + Vec4(1, -2, 0.5, 3);
+    const KsomLawOutput a = ksom_law(map, uc, ut, Vec4::Zero(), 2.0, -1);
+    const KsomLawOutput b = ksom_law(map, KsomServoOptions{}, uc, ut, Vec4::Zero(), 2.0, -1, &q);
+    EXPECT_EQ(a.winner, b.winner);
+    EXPECT_EQ(a.qdot, b.qdot);
+  }
+}
+
+// Closed loop (kinematic plant with the rig's 40 ms, 30 Hz, 0.03 px): the
+// continuous map with the pull tracks a line with the ideal 5×5×5 map from
+// the home pose within a modest bound and keeps the arm near θ_map.
+TEST(KsomLaw, ContinuousMapWithPullTracksALineFromHome) {
+  IdealMap ideal(1.0);
+  const KsomServoMap map(ideal.model, 0.05);
+  KsomServoOptions o;
+  o.continuous = true;
+  o.null_gain = 3;
+  const Eigen::Vector3d a(0.2, 0.6, 0.05), b(-0.15, 0.55, 0.25);
+  const double T = (b - a).norm() / 0.02, dt = 1.0 / 30;
+  int winner = -1;
+  auto law = [&](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) {
+    const KsomLawOutput out = ksom_law(map, o, uc, ut, ud, 3.0, winner, &q);
+    winner = out.winner;
+    return out.qdot;
+  };
+  const PlantOptions plant{0.04, 0.03, 1};
+  const ServoRun approach = run_servo(ideal.fwd, ideal.rig.powercube7.home.head<6>(), [&](double) { return a; }, law,
+                                      dt, 300, plant);
+  EXPECT_LT(approach.error_px.back(), 0.2);
+  const ServoRun line = run_servo(ideal.fwd, approach.q_final,
+                                  [&](double t) { return Eigen::Vector3d(a + (b - a) * std::clamp(t / T, 0.0, 1.0)); },
+                                  law, dt, static_cast<int>(T / dt), plant);
+  double sum = 0;
+  const size_t first = line.error_mm.size() / 10;
+  for (size_t i = first; i < line.error_mm.size(); ++i) sum += line.error_mm[i] * line.error_mm[i];
+  EXPECT_LT(std::sqrt(sum / double(line.error_mm.size() - first)), 3.0);
+  const auto rows = diagnose(ideal.fwd, map, o, line);
+  EXPECT_LT(rows.back().drift_rad, 0.2);
+}
+
+}  // namespace
+}  // namespace ctrl
