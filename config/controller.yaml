@@ -25,6 +25,17 @@ powercube7:
     lattice: [7, 7, 7]
     weights: [1, 1, 1, 1, 1, 1]  # W (joints 1-6); the weighted map of seed 1: [1, 1, 100, 1, 1, 1]
     servo_sigma: 0.5             # neighbourhood of the servo's Σ h A, lattice units
+    # The ksom law (issue 14; controller_cpp/README.md, bench/RESULTS.md). All
+    # off (continuous: false, null_gain: 0) is the paper-literal law, also
+    # selected by `controller --ksom-paper`. Only the map, the features and the
+    # measured joints enter the law; no model Jacobian, no per-step pseudo-inverse.
+    servo:
+      continuous: true           # Ā(u) blended over the k nearest nodes by |u − w_γ| (false: winner's ΣhA)
+      neighbours: 16             # k
+      rho: 0.5                   # kernel width, × the median spacing of lattice-neighbour centres
+      null_gain: 3.0             # K_n, s⁻¹: pull towards the coarse move θ_map(u) in the map's null space (0: off; needs ARM_STATUS)
+      null_rank: 3               # rank of Ā_γ whose complement is the null space (LJ has rank 3)
+      null_corrections: 1        # leak corrections of the blended projector (0: plain blend)
     training:
       patterns: 500000
       seed: 3                    # judged over seeds 1-6, see controller_cpp/README.md

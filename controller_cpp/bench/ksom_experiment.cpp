@@ -11,7 +11,8 @@
 // error (norm over the four stereo coordinates, no noise) over the last 1 s of
 // 30 s; joint-3 travel over the task.
 //
-// usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--sweep] [--diagnose DIR] [--quiet]
+// usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--sweep] [--diagnose DIR] [--quiet] [--verbose]
+//   --verbose     one line per law, map, seed and task on stderr (with the approach's final error)
 //   --sweep       also the ablations of the continuous map and the null-space pull
 //   --diagnose D  write the diagnosis curves of the paper's line and ellipse
 //                 (seed 1, each law, both maps) as CSV files into D
@@ -106,13 +107,14 @@ struct Runner {
 
   // The approach from home, then the task; returns the task's run.
   ServoRun run(const KsomModel& m, const KsomServoMap& map, const Law& law, const Task& task,
-               std::uint64_t noise_seed) const {
+               std::uint64_t noise_seed, double* approach_px = nullptr) const {
     int winner = -1;
+    Vec4 integral = Vec4::Zero();
     auto velocity = [&](bool ff) {
       return [&, ff](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) -> Vec6 {
         const Vec4 udot = ff ? ud : Vec4::Zero();
         if (law.model) return ibvs_global_law(fwd, q, ut - uc, udot, kp, m.w_inv_sqrt());
-        const KsomLawOutput o = ksom_law(map, law.options, uc, ut, udot, kp, winner, &q);
+        const KsomLawOutput o = ksom_law(map, law.options, uc, ut, udot, kp, winner, &q, &integral, kDt);
         winner = o.winner;
         return o.qdot;
       };
@@ -122,6 +124,7 @@ struct Runner {
     const ServoRun approach = run_servo(fwd, rig.powercube7.home.head<6>(), [start](double) { return start; },
                                         velocity(false), kDt, int(kApproach / kDt), plant);
     plant.seed += 1000;
+    if (approach_px) *approach_px = approach.error_px.back();
     return run_servo(fwd, approach.q_final, task.target, velocity(law.feed_forward && task.group != "positioning"), kDt,
                      int(task.duration / kDt), plant);
   }
@@ -157,14 +160,15 @@ std::string fmt(double v, bool px) {
 
 int main(int argc, char** argv) {
   std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir;
-  bool sweep = false, quiet = false;
+  bool sweep = false, quiet = false, verbose = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--sweep") sweep = true;
     else if (a == "--quiet") quiet = true;
+    else if (a == "--verbose") verbose = true;
     else if (!take_option(argc, argv, i, "--seeds", &seeds_opt) && !take_option(argc, argv, i, "--patterns", &patterns_opt) &&
              !take_option(argc, argv, i, "--kp", &kp_opt) && !take_option(argc, argv, i, "--diagnose", &diagnose_dir)) {
-      std::fprintf(stderr, "usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--sweep] [--diagnose DIR] [--quiet]\n");
+      std::fprintf(stderr, "usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--sweep] [--diagnose DIR] [--quiet] [--verbose]\n");
       return 2;
     }
   }
@@ -183,12 +187,19 @@ int main(int argc, char** argv) {
   lat_pull.null_gain = 3;
   KsomServoOptions cont_pull = cont;
   cont_pull.null_gain = 3;
+  KsomServoOptions cont_pull_plain = cont_pull;
+  cont_pull_plain.null_corrections = 0;
+  lat_pull.null_corrections = 0;
+  KsomServoOptions cont_pull_i = cont_pull;
+  cont_pull_i.integral_gain = 1;
   std::vector<Law> laws = {
       {"paper (P, winner's ΣhA)", false, false, {}},
       {"paper + ff", false, true, {}},
       {"continuous + ff", false, true, cont},
       {"winner + pull + ff", false, true, lat_pull},
+      {"continuous + pull (plain blend) + ff", false, true, cont_pull_plain},
       {"continuous + pull + ff", false, true, cont_pull},
+      {"continuous + pull + integral + ff", false, true, cont_pull_i},
       {"ibvs-global-ff (model, reference)", true, true, {}},
   };
   if (sweep) {
@@ -196,6 +207,21 @@ int main(int argc, char** argv) {
       KsomServoOptions o = cont_pull;
       o.null_gain = kn;
       laws.push_back({"sweep: K_n = " + fmt(kn, false), false, true, o});
+    }
+    for (double ki : {0.3, 3.0}) {
+      KsomServoOptions o = cont_pull_i;
+      o.integral_gain = ki;
+      laws.push_back({"sweep: integral K_i = " + fmt(ki, false), false, true, o});
+    }
+    {
+      KsomServoOptions o = cont_pull_i;
+      o.integral_leak_s = 0;
+      laws.push_back({"sweep: integral without leak", false, true, o});
+    }
+    {
+      KsomServoOptions o = cont_pull;
+      o.null_corrections = 2;
+      laws.push_back({"sweep: 2 leak corrections", false, true, o});
     }
     for (int k : {4, 8, 32}) {
       KsomServoOptions o = cont_pull;
@@ -207,10 +233,17 @@ int main(int argc, char** argv) {
       o.rho = rho;
       laws.push_back({"sweep: rho = " + fmt(rho, false), false, true, o});
     }
-    {
+    for (double kn : {0.3, 1.0, 3.0}) {
       KsomServoOptions o = cont_pull;
       o.null_rank = 4;
-      laws.push_back({"sweep: null_rank = 4", false, true, o});
+      o.null_gain = kn;
+      laws.push_back({"sweep: null_rank = 4, K_n = " + fmt(kn, false), false, true, o});
+    }
+    for (double kn : {1.0, 3.0}) {
+      KsomServoOptions o = lat_pull;
+      o.null_rank = 4;
+      o.null_gain = kn;
+      laws.push_back({"sweep: winner, null_rank = 4, K_n = " + fmt(kn, false), false, true, o});
     }
   }
 
@@ -240,8 +273,12 @@ int main(int argc, char** argv) {
     for (const Law& law : laws) {
       const KsomServoMap map(tm.model, settings.servo_sigma, law.options.null_rank);
       for (const Task& task : tasks) {
-        const ServoRun r = runner.run(tm.model, map, law, task, 100 * tm.seed + 7);
+        double approach_px = 0;
+        const ServoRun r = runner.run(tm.model, map, law, task, 100 * tm.seed + 7, &approach_px);
         res[law.name][tm.w3][task.name].push_back(runner.score(task, r));
+        if (verbose)
+          std::fprintf(stderr, "%-40s W3 %-4g seed %d %-12s approach %.3f px  score %.3f\n", law.name.c_str(), tm.w3,
+                       tm.seed, task.name.c_str(), approach_px, res[law.name][tm.w3][task.name].back().value);
         if (!diagnose_dir.empty() && tm.seed == 1 && (task.name == "line" || task.name == "ellipse") &&
             law.name.rfind("sweep", 0) != 0) {
           std::filesystem::create_directories(diagnose_dir);

@@ -1,6 +1,6 @@
 // ns per servo step, ksom vs ibvs-global (and ibvs-local, brute-force ksom),
 // measured side by side on the same recorded closed-loop inputs (Table 3
-// move at 30 Hz). usage: controller_bench [--model FILE] [--repeat N]
+// move at 30 Hz); the ksom law as configured (issue 14) and paper-literal. usage: controller_bench [--model FILE] [--repeat N]
 #include <chrono>
 #include <cstdio>
 #include <string>
@@ -36,7 +36,10 @@ int main(int argc, char** argv) {
   const StereoForwardMap fwd(rig.powercube7, rig.cameras);
   const KsomModel model = load_model_for(model_path.empty() ? s.model_path : model_path, rig.name,
                                          rig::config_hash(rig.name));
-  const KsomServoMap map(model, s.servo_sigma);
+  const KsomServoMap map(model, s.servo_sigma, s.servo.null_rank);
+  // The law `controller` runs with this config (issue 14: continuous map and
+  // null-space pull when configured); the paper-literal law beside it.
+  const KsomServoOptions configured = s.servo;
 
   // Record the inputs of a closed-loop Table 3 move (ibvs-global, 30 Hz, slow gain).
   const Eigen::Vector3d start(-0.1, 0.55, 0.15), goal(0.1, 0.75, 0.35);
@@ -56,9 +59,17 @@ int main(int argc, char** argv) {
   int winner = -1;
   long examined = 0;
   const Vec6 ones = Vec6::Ones();
-  double best[4] = {1e18, 1e18, 1e18, 1e18};
+  double best[5] = {1e18, 1e18, 1e18, 1e18, 1e18};
+  int winner_c = -1;
+  long examined_c = 0;
   const Mat64 pinv_t = weighted_pseudo_inverse(fwd.image_jacobian(model_inverse(fwd, ut, q0)), ones);
   for (int r = 0; r < reps; ++r) {
+    const double ksom_c = ns_per_call(n, [&](int i) {
+      const KsomLawOutput o = ksom_law(map, configured, ucs[i], ut, Vec4::Zero(), 1.0, winner_c, &qs[i]);
+      winner_c = o.winner;
+      examined_c += map.last_examined();
+      sink = sink + o.qdot[0];
+    });
     const double ksom = ns_per_call(n, [&](int i) {
       const KsomLawOutput o = ksom_law(map, ucs[i], ut, Vec4::Zero(), 1.0, winner);
       winner = o.winner;
@@ -76,18 +87,22 @@ int main(int argc, char** argv) {
     best[1] = std::min(best[1], brute);
     best[2] = std::min(best[2], global);
     best[3] = std::min(best[3], local);
+    best[4] = std::min(best[4], ksom_c);
   }
   std::printf("servo step, best of %d runs over %d recorded steps (%dx%dx%d lattice):\n", reps, n, model.lattice.nx,
               model.lattice.ny, model.lattice.nz);
-  std::printf("  ksom (warm-started exact winner search) %8.1f ns  (%.1f nodes examined per step)\n", best[0],
+  std::printf("  ksom as configured: %s\n", describe(configured).c_str());
+  std::printf("                                          %8.1f ns  (%.1f nodes examined per step)\n", best[4],
+              double(examined_c) / (double(n) * reps));
+  std::printf("  ksom paper-literal (warm-started exact winner search) %8.1f ns  (%.1f nodes examined per step)\n", best[0],
               double(examined) / (double(n) * reps));
-  std::printf("  ksom (brute-force winner search)        %8.1f ns\n", best[1]);
+  std::printf("  ksom paper-literal (brute-force winner search)        %8.1f ns\n", best[1]);
   std::printf("  ibvs-global (model LJ + COD pinv)       %8.1f ns\n", best[2]);
   std::printf("  ibvs-local  (fixed pinv)                %8.1f ns\n", best[3]);
-  std::printf("  ratio ibvs-global / ksom: %.1f\n", best[2] / best[0]);
-  // One machine-readable line for bench/run_all.py.
-  std::printf("RESULT {\"ksom_ns\": %.2f, \"ksom_exhaustive_ns\": %.2f, \"ibvs_global_ns\": %.2f, "
+  std::printf("  ratio ibvs-global / ksom as configured: %.1f (paper-literal: %.1f)\n", best[2] / best[4], best[2] / best[0]);
+  // One machine-readable line for bench/run_all.py (ksom_ns: the configured law).
+  std::printf("RESULT {\"ksom_ns\": %.2f, \"ksom_paper_ns\": %.2f, \"ksom_exhaustive_ns\": %.2f, \"ibvs_global_ns\": %.2f, "
               "\"ibvs_local_ns\": %.2f, \"ratio_ibvs_global_over_ksom\": %.2f}\n",
-              best[0], best[1], best[2], best[3], best[2] / best[0]);
+              best[4], best[0], best[1], best[2], best[3], best[2] / best[4]);
   return sink == 12345.678 ? 1 : 0;
 }

@@ -1,6 +1,7 @@
 #include "controller/controller_core.hpp"
 
 #include <chrono>
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -44,7 +45,7 @@ ArmController::ArmController(const rig::Rig& rig, const ArmSettings& settings, c
       ibvs_w_inv_sqrt_(settings.ibvs_weights.cwiseSqrt().cwiseInverse()) {
   if (law_ == "ksom") {
     if (!model_) throw std::invalid_argument("law ksom needs a trained model");
-    map_ = std::make_unique<KsomServoMap>(*model_, settings_.servo_sigma);
+    map_ = std::make_unique<KsomServoMap>(*model_, settings_.servo_sigma, settings_.servo.null_rank);
   } else if (law_ != "ibvs-global" && law_ != "ibvs-local") {
     throw std::invalid_argument("powercube7 laws are ksom, ibvs-global, ibvs-local; not '" + law_ + "'");
   }
@@ -66,7 +67,9 @@ ArmController::Hold ArmController::check(const rig::vision_features_t& f) const 
   std::int64_t newest = f.source_utime[0];
   for (auto t : f.source_utime) newest = std::max(newest, t);
   if (f.utime - newest > static_cast<std::int64_t>(settings_.stale_after_s * 1e6)) return Hold::stale;
-  if (law_ != "ksom" &&
+  // ibvs needs the joints, and so does the ksom law's null-space pull.
+  const bool needs_joints = law_ != "ksom" || settings_.servo.null_gain > 0;
+  if (needs_joints &&
       (!status_ || f.utime - status_->utime > static_cast<std::int64_t>(settings_.status_stale_after_s * 1e6)))
     return Hold::no_joints;
   return Hold::none;
@@ -94,6 +97,8 @@ ControllerOutput ArmController::on_features(const rig::vision_features_t& f) {
     ++counters_.invalid;
     state = rig::controller_status_t::HOLDING;
     winner_ = -1;
+    integral_.setZero();
+    previous_features_utime_ = -1;
     have_previous_target_ = false;
     target_velocity_.setZero();
   } else {
@@ -109,7 +114,14 @@ ControllerOutput ArmController::on_features(const rig::vision_features_t& f) {
     const Vec4 udot = settings_.feed_forward ? target_velocity_ : Vec4::Zero();
     const Vec4 e = u_t - u_c;
     if (law_ == "ksom") {
-      const KsomLawOutput o = ksom_law(*map_, u_c, u_t, udot, kp_, winner_);
+      Vec6 q;
+      if (status_)
+        for (int i = 0; i < 6; ++i) q[i] = status_->position[i];
+      // Integral step: time between feature messages, at most 0.1 s (a gap is not integrated).
+      const double dt = previous_features_utime_ < 0 ? 0.0 : std::clamp((f.utime - previous_features_utime_) * 1e-6, 0.0, 0.1);
+      previous_features_utime_ = f.utime;
+      const KsomLawOutput o =
+          ksom_law(*map_, settings_.servo, u_c, u_t, udot, kp_, winner_, status_ ? &q : nullptr, &integral_, dt);
       winner_ = o.winner;
       qdot = o.qdot;
       const auto c = model_->lattice.coords(o.winner);

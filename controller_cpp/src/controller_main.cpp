@@ -36,6 +36,9 @@ Settings: config/controller.yaml (<rig>.*).
   --model FILE          KSOM model file (law ksom; default from config)
   --kp VALUE|paper      proportional gain of the 7-DOF laws, s^-1 ("paper": kp_paper = 0.05)
   --feed-forward        feed the target's image velocity forward (7-DOF)
+  --ksom-paper          the paper-literal ksom law (winner's precomputed ΣhA, no
+                        null-space pull), whatever config's ksom.servo says
+  --null-gain K         ksom null-space pull gain K_n, s^-1 (0: off; default from config)
   --lcm-url URL         LCM URL to subscribe on (default: LCM_DEFAULT_URL or config/transport.yaml)
   --publish-url URL     publish on another LCM instance (e.g. file:///out.lcmlog?mode=w)
   --check               load and check the configuration and the model, then exit (0: fine)
@@ -145,7 +148,8 @@ std::string lattice_text(const Lattice& l) {
 
 int run(int argc, char** argv) {
   std::string rig_name, law, model_path, kp_opt, lcm_url_opt, publish_url;
-  bool feed_forward = false, check = false;
+  std::string null_gain_opt;
+  bool feed_forward = false, check = false, ksom_paper = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {
@@ -153,11 +157,14 @@ int run(int argc, char** argv) {
       return 0;
     } else if (a == "--feed-forward") {
       feed_forward = true;
+    } else if (a == "--ksom-paper") {
+      ksom_paper = true;
     } else if (a == "--check") {
       check = true;
     } else if (take_option(argc, argv, i, "--rig", &rig_name) || take_option(argc, argv, i, "--law", &law) ||
                take_option(argc, argv, i, "--model", &model_path) || take_option(argc, argv, i, "--kp", &kp_opt) ||
                take_option(argc, argv, i, "--lcm-url", &lcm_url_opt) ||
+               take_option(argc, argv, i, "--null-gain", &null_gain_opt) ||
                take_option(argc, argv, i, "--publish-url", &publish_url)) {
     } else {
       throw UsageError("unknown argument '" + a + "' (see --help)");
@@ -167,6 +174,7 @@ int run(int argc, char** argv) {
   const rig::Rig rig = rig::load_rig(rig_name);
   const YAML::Node section = rig::process_config("controller", rig.name);
 
+  std::string ksom_detail;
   std::unique_ptr<ArmController> arm;
   std::unique_ptr<PlanarController> planar;
   if (rig.kind == "powercube7") {
@@ -176,6 +184,12 @@ int run(int argc, char** argv) {
     if (kp_opt == "paper") kp = s.kp_paper;
     else if (!kp_opt.empty()) kp = parse_numbers(kp_opt, "--kp").at(0);
     if (feed_forward) s.feed_forward = true;
+    if (ksom_paper) s.servo = KsomServoOptions{};
+    if (!null_gain_opt.empty()) {
+      s.servo.null_gain = parse_numbers(null_gain_opt, "--null-gain").at(0);
+      if (s.servo.null_gain < 0) throw UsageError("--null-gain must be >= 0");
+    }
+    if (law == "ksom") ksom_detail = ", " + describe(s.servo);
     std::unique_ptr<KsomModel> model;
     if (law == "ksom") {
       const std::string path = model_path.empty() ? s.model_path : model_path;
@@ -195,7 +209,7 @@ int run(int argc, char** argv) {
 
   const std::string url = rig::lcm_url(lcm_url_opt);
   if (check) {
-    std::printf("controller: configuration of rig %s, law %s is fine\n", rig.name.c_str(), law.c_str());
+    std::printf("controller: configuration of rig %s, law %s%s is fine\n", rig.name.c_str(), law.c_str(), ksom_detail.c_str());
     return 0;
   }
   if (needs_isolation(url) || (!publish_url.empty() && needs_isolation(publish_url))) rig::require_isolated("controller");
@@ -235,7 +249,7 @@ int run(int argc, char** argv) {
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
   const Counters& counters = arm ? arm->counters() : planar->counters();
-  const std::string detail = "rig " + rig.name + ", law " + law;
+  const std::string detail = "rig " + rig.name + ", law " + law + ksom_detail;
   proc.heartbeat(rig::process_status_t::STARTING, counters, detail, inputs);
   std::fprintf(stderr, "controller: %s on %s\n", detail.c_str(), url.c_str());
   auto next_heartbeat = std::chrono::steady_clock::now();

@@ -146,6 +146,7 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_
   blended_.resize(n);
   null_.resize(n);
   offset_.resize(n);
+  pinv_.resize(n);
   lattice_neighbours_.resize(n);
   by_distance_.resize(n);
   std::vector<double> spacings;
@@ -154,10 +155,16 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_
     blended_[idx] = wis.asDiagonal() * scaled;
     // Projector onto the complement of the range of the scaled Ā_γ (the W
     // metric), mapped back to joints: computed once per node, never per step.
-    const Eigen::JacobiSVD<Mat64> svd(scaled, Eigen::ComputeFullU);
+    const Eigen::JacobiSVD<Mat64> svd(scaled, Eigen::ComputeFullU | Eigen::ComputeFullV);
     const Eigen::Matrix<double, 6, Eigen::Dynamic> ur = svd.matrixU().leftCols(null_rank);
     const Mat66 ns = Mat66::Identity() - ur * ur.transpose();
     null_[idx] = wis.asDiagonal() * ns * ws.asDiagonal();
+    // Rank-r pseudo-inverse in the W metric: G = (W^{1/2}Ā)⁺_r W^{1/2}, so Ā G = I − N.
+    Eigen::Matrix<double, 4, 6> g = Eigen::Matrix<double, 4, 6>::Zero();
+    for (int r = 0; r < null_rank; ++r)
+      if (svd.singularValues()[r] > 1e-12 * svd.singularValues()[0])
+        g += svd.matrixV().col(r) * svd.matrixU().col(r).transpose() / svd.singularValues()[r];
+    pinv_[idx] = g * ws.asDiagonal();
     offset_[idx] = model.theta[idx] - blended_[idx] * model.w[idx];
     const auto c = model.lattice.coords(idx);
     for (int axis = 0; axis < 3; ++axis)
@@ -237,6 +244,7 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
     out.winner = winner(u, start);
     out.A = blended_[out.winner];
     out.N = null_[out.winner];
+    out.G = pinv_[out.winner];
     out.theta_map = offset_[out.winner] + out.A * u;
     out.nodes = 1;
     return;
@@ -250,6 +258,7 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
   double s = 0;
   out.A.setZero();
   out.N.setZero();
+  out.G.setZero();
   Vec6 offset = Vec6::Zero();
   out.nodes = 0;
   for (size_t i = 0; i < k; ++i) {
@@ -262,12 +271,14 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
     out.A.noalias() += h * blended_[j];
     if (need_null) {
       out.N.noalias() += h * null_[j];
+      if (o.null_corrections > 0) out.G.noalias() += h * pinv_[j];
       offset.noalias() += h * offset_[j];
     }
   }
   if (s <= 0 || !std::isfinite(s)) {  // k+1 nodes at one distance: the winner alone
     out.A = blended_[out.winner];
     out.N = null_[out.winner];
+    out.G = pinv_[out.winner];
     out.theta_map = offset_[out.winner] + out.A * u;
     out.nodes = 1;
     return;
@@ -276,6 +287,7 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
   out.A *= inv;
   if (need_null) {
     out.N *= inv;
+    out.G *= inv;
     out.theta_map.noalias() = inv * offset + out.A * u;
   }
 }

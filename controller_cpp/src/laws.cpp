@@ -25,7 +25,8 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const Vec4& u_c, const Vec4& u_t
 }
 
 KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options, const Vec4& u_c,
-                       const Vec4& u_t, const Vec4& udot_t, double kp, int previous_winner, const Vec6* q) {
+                       const Vec4& u_t, const Vec4& udot_t, double kp, int previous_winner, const Vec6* q,
+                       Vec4* integral, double dt) {
   KsomBlend b;
   const bool pull = options.null_gain > 0 && q != nullptr;
   KsomServoOptions o = options;
@@ -33,8 +34,15 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options,
   map.blend(u_c, previous_winner, o, b);
   KsomLawOutput out;
   out.winner = b.winner;
-  out.qdot.noalias() = b.A * (udot_t + kp * (u_t - u_c));
-  if (pull) out.qdot.noalias() += options.null_gain * (b.N * (b.theta_map - *q));
+  const Vec4 e = u_t - u_c;
+  Vec4 v = udot_t + kp * e;
+  if (integral && options.integral_gain > 0) {
+    if (options.integral_leak_s > 0) *integral *= std::max(0.0, 1 - dt / options.integral_leak_s);
+    *integral = (*integral + e * dt).cwiseMax(-options.integral_limit).cwiseMin(options.integral_limit);
+    v += options.integral_gain * *integral;
+  }
+  out.qdot.noalias() = b.A * v;
+  if (pull) out.qdot.noalias() += options.null_gain * b.null_step(b.theta_map - *q, options.null_corrections);
   return out;
 }
 

@@ -1,5 +1,6 @@
 #include "controller/settings.hpp"
 
+#include <cstdio>
 #include <set>
 #include <vector>
 
@@ -66,6 +67,26 @@ std::string resolve_path(const std::string& path) {
   return rig::config_dir() + "/../" + path;
 }
 
+std::string describe(const KsomServoOptions& o) {
+  if (!o.continuous && o.null_gain <= 0 && o.integral_gain <= 0) return "paper-literal (winner's precomputed ΣhA)";
+  char b[200];
+  std::string map = o.continuous ? "continuous map (k " + std::to_string(o.neighbours) + ", rho " +
+                                       std::to_string(o.rho).substr(0, 4) + ")"
+                                 : std::string("winner's ΣhA");
+  if (o.null_gain > 0)
+    std::snprintf(b, sizeof b, ", null-space pull K_n %.2g s^-1 (rank-%d projector, %d leak corrections)", o.null_gain,
+                  o.null_rank, o.null_corrections);
+  else
+    b[0] = 0;
+  std::string out = map + b;
+  if (o.integral_gain > 0) {
+    std::snprintf(b, sizeof b, ", integral K_i %.2g s^-2 (leak %.3g s, limit %.3g px s)", o.integral_gain,
+                  o.integral_leak_s, o.integral_limit);
+    out += b;
+  }
+  return out;
+}
+
 ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   const std::string w = rig.name;
   g_known.clear();
@@ -91,6 +112,28 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   if ((a.training.weights.array() <= 0).any())
     throw rig::ConfigError(controller_file() + ": " + wk + ".weights must be > 0");
   a.servo_sigma = get<double>(k, "servo_sigma", a.servo_sigma, wk);
+  const YAML::Node sv = k["servo"] ? k["servo"] : YAML::Node(YAML::NodeType::Map);
+  const std::string wsv = wk + ".servo";
+  KsomServoOptions& o = a.servo;
+  o.continuous = get<bool>(sv, "continuous", o.continuous, wsv);
+  o.neighbours = get<int>(sv, "neighbours", o.neighbours, wsv);
+  o.rho = get<double>(sv, "rho", o.rho, wsv);
+  o.null_gain = get<double>(sv, "null_gain", o.null_gain, wsv);
+  o.null_rank = get<int>(sv, "null_rank", o.null_rank, wsv);
+  o.null_corrections = get<int>(sv, "null_corrections", o.null_corrections, wsv);
+  o.integral_gain = get<double>(sv, "integral_gain", o.integral_gain, wsv);
+  o.integral_leak_s = get<double>(sv, "integral_leak_s", o.integral_leak_s, wsv);
+  o.integral_limit = get<double>(sv, "integral_limit", o.integral_limit, wsv);
+  if (o.integral_gain < 0 || o.integral_leak_s < 0 || o.integral_limit <= 0)
+    throw rig::ConfigError(controller_file() + ": " + wsv + ": integral_gain, integral_leak_s must be >= 0, integral_limit > 0");
+  if (o.null_corrections < 0 || o.null_corrections > 4)
+    throw rig::ConfigError(controller_file() + ": " + wsv + ".null_corrections must be 0..4");
+  if (o.neighbours < 1 || o.neighbours > 64)
+    throw rig::ConfigError(controller_file() + ": " + wsv + ".neighbours must be 1..64");
+  if (o.rho <= 0) throw rig::ConfigError(controller_file() + ": " + wsv + ".rho must be > 0");
+  if (o.null_gain < 0) throw rig::ConfigError(controller_file() + ": " + wsv + ".null_gain must be >= 0");
+  if (o.null_rank < 0 || o.null_rank > 4)
+    throw rig::ConfigError(controller_file() + ": " + wsv + ".null_rank must be 0..4");
 
   const YAML::Node t = k["training"] ? k["training"] : YAML::Node(YAML::NodeType::Map);
   const std::string wt = wk + ".training";

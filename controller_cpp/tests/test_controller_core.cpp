@@ -91,7 +91,7 @@ TEST(ArmController, WaitsForTheBridgeThenAnswersEveryFeatureMessage) {
 TEST(ArmController, InvalidOrStaleFeaturesCommandZeroVelocity) {
   Arm a;
   ArmController c(a.rig, a.settings, "ksom", 1.0, a.small_model());
-  c.on_status(arm_status(0, a.home, 7));
+  c.on_status(arm_status(990000, a.home, 7));
   const Vec4 ee = a.forward(a.home), target = ee + Vec4(20, 0, 20, 0);
   ControllerOutput o = c.on_features(features(1000000, 1, ee, target));
   EXPECT_GT(Eigen::Map<const Eigen::VectorXd>(o.command.value.data(), 7).norm(), 0.0);
@@ -114,6 +114,36 @@ TEST(ArmController, InvalidOrStaleFeaturesCommandZeroVelocity) {
   f.paired = false;
   EXPECT_EQ(c.on_features(f).status.state, +rig::controller_status_t::HOLDING);
   EXPECT_EQ(c.counters().invalid, 3);
+}
+
+// Issue 14: the null-space pull uses the measured joints, so the ksom law
+// with the pull holds on stale ARM_STATUS; the paper-literal law does not need them.
+TEST(ArmController, KsomPullNeedsFreshJointsThePaperLawDoesNot) {
+  Arm a;
+  const Vec4 ee = a.forward(a.home), target = ee + Vec4(20, 0, 20, 0);
+  for (bool pull : {true, false}) {
+    ArmSettings s = a.settings;
+    s.servo = KsomServoOptions{};
+    if (pull) {
+      s.servo.continuous = true;
+      s.servo.null_gain = 3;
+    }
+    ArmController c(a.rig, s, "ksom", 1.0, a.small_model());
+    c.on_status(arm_status(0, a.home, 7));  // 1 s before the features: stale
+    ControllerOutput o = c.on_features(features(1000000, 1, ee, target));
+    const double speed = Eigen::Map<const Eigen::VectorXd>(o.command.value.data(), 7).norm();
+    if (pull) {
+      EXPECT_EQ(o.status.state, +rig::controller_status_t::HOLDING);
+      EXPECT_EQ(speed, 0.0);
+    } else {
+      EXPECT_EQ(o.status.state, +rig::controller_status_t::SERVOING);
+      EXPECT_GT(speed, 0.0);
+    }
+    c.on_status(arm_status(1010000, a.home, 7));
+    o = c.on_features(features(1033000, 2, ee, target));
+    EXPECT_EQ(o.status.state, +rig::controller_status_t::SERVOING);
+    EXPECT_GT(Eigen::Map<const Eigen::VectorXd>(o.command.value.data(), 7).norm(), 0.0);
+  }
 }
 
 TEST(ArmController, SameInputsGiveBitIdenticalOutputs) {

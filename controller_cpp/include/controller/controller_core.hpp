@@ -55,6 +55,8 @@ class ArmController {
   Vec6 ibvs_w_inv_sqrt_;
   std::optional<rig::joint_status_t> status_;
   int winner_ = -1;
+  Vec4 integral_ = Vec4::Zero();          // ksom integral action (reset on a hold)
+  std::int64_t previous_features_utime_ = -1;
   // Feed-forward estimate of the target's image velocity.
   bool have_previous_target_ = false;
   Vec4 previous_target_ = Vec4::Zero(), target_velocity_ = Vec4::Zero();

@@ -124,6 +124,17 @@ struct KsomServoOptions {
   // Eq. (28); N blended like Ā from per-node projectors. 0: off.
   double null_gain = 0;       // s⁻¹
   int null_rank = 3;          // rank of Ā_γ whose complement N_γ projects on (3: LJ is rank 3)
+  // A blend of projectors is not a projector: its range leaks into the range of
+  // the blended Ā, and a P loop turns that leak into a steady-state error. Each
+  // correction p -= Ā (Ḡ p), Ḡ the blend of the per-node Ā_γ⁺ (precomputed),
+  // cuts the leak by one more order. 0: the plain blend.
+  int null_corrections = 1;
+  // Integral action on the image error (the map's inverse error leaves a
+  // velocity-proportional lag under feed-forward): v += K_i ∫e, the integral
+  // leaking with `integral_leak_s` (0: none) and clamped to ±integral_limit px·s.
+  double integral_gain = 0;   // s⁻²; 0: off
+  double integral_leak_s = 10;
+  double integral_limit = 5;
 };
 
 // The map blended at one input: Ā (rad/px), N (projector onto the map's null
@@ -132,8 +143,15 @@ struct KsomBlend {
   int winner = -1;
   Mat64 A = Mat64::Zero();
   Mat66 N = Mat66::Zero();
+  Eigen::Matrix<double, 4, 6> G = Eigen::Matrix<double, 4, 6>::Zero();  // blend of Ā_γ⁺ (W metric, rank r)
   Vec6 theta_map = Vec6::Zero();
   int nodes = 0;              // nodes with weight > 0
+  // The pull direction N d with `corrections` leak corrections (see KsomServoOptions).
+  Vec6 null_step(const Vec6& d, int corrections) const {
+    Vec6 p = N * d;
+    for (int i = 0; i < corrections; ++i) p.noalias() -= A * (G * p);
+    return p;
+  }
 };
 
 // The servo's view of a trained model: per winner the blended inverse Jacobian
@@ -156,6 +174,8 @@ class KsomServoMap {
   const Mat66& null_projector(int node) const { return null_[node]; }
   // θ_map(u) = θ_γ + Ā_γ (u − w_γ) = offset_γ + Ā_γ u (linear coarse move at one node).
   const Vec6& coarse_offset(int node) const { return offset_[node]; }
+  // W^{-1/2}-metric rank-r pseudo-inverse of Ā_γ (4×6), precomputed.
+  const Eigen::Matrix<double, 4, 6>& map_pseudo_inverse(int node) const { return pinv_[node]; }
   // The k nearest nodes to u, exact, ascending distance (warm-started from
   // `start` by the triangle inequality; start < 0: brute force). k+1 are
   // returned when available (the (k+1)-th sets the kernel's zero).
@@ -175,6 +195,7 @@ class KsomServoMap {
   std::vector<Mat64> blended_;
   std::vector<Mat66> null_;
   std::vector<Vec6> offset_;
+  std::vector<Eigen::Matrix<double, 4, 6>> pinv_;
   std::vector<std::vector<int>> lattice_neighbours_;
   // For each node: all nodes sorted by centre distance, with that distance.
   std::vector<std::vector<std::pair<double, int>>> by_distance_;

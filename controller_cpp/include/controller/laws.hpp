@@ -32,9 +32,11 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const Vec4& u_c, const Vec4& u_t
 // The issue-14 law: θ̇ = Ā(u_c)(u̇_t + kp(u_t − u_c)) + K_n N(u_c)(θ_map(u_c) − q)
 // with Ā, N, θ_map from the map only (KsomServoMap::blend); q, the measured
 // joints, is needed only when options.null_gain > 0 (nullptr: no pull).
-// Default options give exactly the law above.
+// Default options give exactly the law above. `integral` (the state of the
+// integral action, updated here with the step `dt` s) may be nullptr: no integral.
 KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options, const Vec4& u_c,
-                       const Vec4& u_t, const Vec4& udot_t, double kp, int previous_winner, const Vec6* q);
+                       const Vec4& u_t, const Vec4& udot_t, double kp, int previous_winner, const Vec6* q,
+                       Vec4* integral = nullptr, double dt = 0);
 
 // Moore–Penrose pseudo-inverse of the weighted image Jacobian mapped back to
 // joint space: W^{-1/2} (LJ W^{-1/2})⁺ (complete orthogonal decomposition).

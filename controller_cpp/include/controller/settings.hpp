@@ -20,6 +20,7 @@ struct ArmSettings {           // powercube7
   TrainingSettings training;             // lattice, weights, schedule, seed
   int snapshot_every = 200;
   double servo_sigma = 0.5;
+  KsomServoOptions servo;                // issue 14: continuous map, null-space pull (default: paper-literal)
   Vec6 ibvs_weights = Vec6::Ones();
   double relinearize_px = 1.0;
 };
@@ -35,5 +36,7 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& section);
 PlanarSettings load_planar_settings(const rig::Rig& rig, const YAML::Node& section);
 // Paths in config are relative to the repository root.
 std::string resolve_path(const std::string& path);
+// One line naming the ksom law's options ("paper-literal" or the remedies on).
+std::string describe(const KsomServoOptions& options);
 
 }  // namespace ctrl
