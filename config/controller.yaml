@@ -31,11 +31,14 @@ powercube7:
     # measured joints enter the law; no model Jacobian, no per-step pseudo-inverse.
     servo:
       continuous: true           # Ā(u) blended over the k nearest nodes by |u − w_γ| (false: winner's ΣhA)
-      neighbours: 16             # k
+      neighbours: 8              # k
       rho: 0.5                   # kernel width, × the median spacing of lattice-neighbour centres
       null_gain: 3.0             # K_n, s⁻¹: pull towards the coarse move θ_map(u) in the map's null space (0: off; needs ARM_STATUS)
       null_rank: 3               # rank of Ā_γ whose complement is the null space (LJ has rank 3)
-      null_corrections: 1        # leak corrections of the blended projector (0: plain blend)
+      null_corrections: 2        # leak corrections of the blended projector (0: plain blend)
+      integral_gain: 1.0         # K_i, s⁻²: integral of the image error (0: off) ...
+      integral_leak_s: 10        # ... leaking with this time constant (0: no leak) ...
+      integral_limit: 5          # ... and clamped to ± this, px·s
     training:
       patterns: 500000
       seed: 3                    # judged over seeds 1-6, see controller_cpp/README.md

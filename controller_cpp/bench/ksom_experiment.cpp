@@ -190,8 +190,7 @@ int main(int argc, char** argv) {
   KsomServoOptions cont_pull_plain = cont_pull;
   cont_pull_plain.null_corrections = 0;
   lat_pull.null_corrections = 0;
-  KsomServoOptions cont_pull_i = cont_pull;
-  cont_pull_i.integral_gain = 1;
+  const KsomServoOptions configured = settings.servo;
   std::vector<Law> laws = {
       {"paper (P, winner's ΣhA)", false, false, {}},
       {"paper + ff", false, true, {}},
@@ -199,52 +198,23 @@ int main(int argc, char** argv) {
       {"winner + pull + ff", false, true, lat_pull},
       {"continuous + pull (plain blend) + ff", false, true, cont_pull_plain},
       {"continuous + pull + ff", false, true, cont_pull},
-      {"continuous + pull + integral + ff", false, true, cont_pull_i},
+      {"configured (controller.yaml ksom.servo) + ff", false, true, configured},
       {"ibvs-global-ff (model, reference)", true, true, {}},
   };
-  if (sweep) {
-    for (double kn : {0.3, 1.0, 10.0}) {
-      KsomServoOptions o = cont_pull;
-      o.null_gain = kn;
-      laws.push_back({"sweep: K_n = " + fmt(kn, false), false, true, o});
-    }
-    for (double ki : {0.3, 3.0}) {
-      KsomServoOptions o = cont_pull_i;
-      o.integral_gain = ki;
-      laws.push_back({"sweep: integral K_i = " + fmt(ki, false), false, true, o});
-    }
-    {
-      KsomServoOptions o = cont_pull_i;
-      o.integral_leak_s = 0;
-      laws.push_back({"sweep: integral without leak", false, true, o});
-    }
-    {
-      KsomServoOptions o = cont_pull;
-      o.null_corrections = 2;
-      laws.push_back({"sweep: 2 leak corrections", false, true, o});
-    }
-    for (int k : {4, 8, 32}) {
-      KsomServoOptions o = cont_pull;
-      o.neighbours = k;
-      laws.push_back({"sweep: k = " + std::to_string(k), false, true, o});
-    }
-    for (double rho : {0.25, 1.0}) {
-      KsomServoOptions o = cont_pull;
-      o.rho = rho;
-      laws.push_back({"sweep: rho = " + fmt(rho, false), false, true, o});
-    }
-    for (double kn : {0.3, 1.0, 3.0}) {
-      KsomServoOptions o = cont_pull;
-      o.null_rank = 4;
-      o.null_gain = kn;
-      laws.push_back({"sweep: null_rank = 4, K_n = " + fmt(kn, false), false, true, o});
-    }
-    for (double kn : {1.0, 3.0}) {
-      KsomServoOptions o = lat_pull;
-      o.null_rank = 4;
-      o.null_gain = kn;
-      laws.push_back({"sweep: winner, null_rank = 4, K_n = " + fmt(kn, false), false, true, o});
-    }
+  if (sweep) {  // one change at a time from the configured law
+    const KsomServoOptions base = settings.servo;
+    auto add = [&](const std::string& what, const std::function<void(KsomServoOptions&)>& change) {
+      KsomServoOptions o = base;
+      change(o);
+      laws.push_back({"sweep: " + what, false, true, o});
+    };
+    for (double kn : {1.0, 10.0}) add("K_n = " + fmt(kn, false), [kn](KsomServoOptions& o) { o.null_gain = kn; });
+    for (int k : {8, 32}) add("k = " + std::to_string(k), [k](KsomServoOptions& o) { o.neighbours = k; });
+    for (double r : {0.25, 1.0}) add("rho = " + fmt(r, false), [r](KsomServoOptions& o) { o.rho = r; });
+    add("null_rank = 4", [](KsomServoOptions& o) { o.null_rank = 4; });
+    for (int c : {0, 2}) add(std::to_string(c) + " leak corrections", [c](KsomServoOptions& o) { o.null_corrections = c; });
+    for (double ki : {0.3, 3.0}) add("K_i = " + fmt(ki, false), [ki](KsomServoOptions& o) { o.integral_gain = ki; });
+    add("integral without leak", [](KsomServoOptions& o) { o.integral_leak_s = 0; });
   }
 
   // Train the maps once (each seed, both W).
@@ -306,6 +276,7 @@ int main(int argc, char** argv) {
   std::printf("ksom_experiment: %d training seeds per map, %lld patterns, 7x7x7, kp %.2f s^-1, 30 Hz, %.0f ms delay, "
               "%.2f px noise\n", seeds, static_cast<long long>(maps[0].model.size() ? (patterns_opt.empty() ? settings.training.patterns : parse_integer(patterns_opt, "--patterns")) : 0),
               kp, kDelay * 1000, kNoise);
+  std::printf("configured ksom law: %s\n", describe(configured).c_str());
   std::printf("cells: median / worst over the seeds; line, ellipse: r.m.s. mm; positioning: r.m.s. px (norm of the 4 stereo "
               "coordinates, true features) over the last 1 s; * = some seed above 2x the median\n\n");
   std::printf("| law | W | line | ellipse | positioning | rline1 | rline2 | rline3 | rpos1 | rpos2 | rpos3 | j3 travel pos. (rad) |\n");

@@ -60,6 +60,11 @@ int main(int argc, char** argv) {
   long examined = 0;
   const Vec6 ones = Vec6::Ones();
   double best[5] = {1e18, 1e18, 1e18, 1e18, 1e18};
+  double part[3] = {1e18, 1e18, 1e18};  // breakdown of the configured step: search, Ā only, Ā + Ḡ + θ_map
+  std::vector<std::pair<double, int>> near;
+  KsomBlend blend_out;
+  KsomServoOptions no_pull = configured;
+  no_pull.null_gain = 0;
   int winner_c = -1;
   long examined_c = 0;
   const Mat64 pinv_t = weighted_pseudo_inverse(fwd.image_jacobian(model_inverse(fwd, ut, q0)), ones);
@@ -88,12 +93,31 @@ int main(int argc, char** argv) {
     best[2] = std::min(best[2], global);
     best[3] = std::min(best[3], local);
     best[4] = std::min(best[4], ksom_c);
+    int w0 = -1, w1 = -1, w2 = -1;
+    part[0] = std::min(part[0], ns_per_call(n, [&](int i) {
+      map.nearest(ucs[i], w0, configured.neighbours, near);
+      w0 = near[0].second;
+      sink = sink + near[0].first;
+    }));
+    part[1] = std::min(part[1], ns_per_call(n, [&](int i) {
+      map.blend(ucs[i], w1, no_pull, blend_out);
+      w1 = blend_out.winner;
+      sink = sink + blend_out.A(0, 0);
+    }));
+    part[2] = std::min(part[2], ns_per_call(n, [&](int i) {
+      map.blend(ucs[i], w2, configured, blend_out);
+      w2 = blend_out.winner;
+      sink = sink + blend_out.A(0, 0);
+    }));
   }
   std::printf("servo step, best of %d runs over %d recorded steps (%dx%dx%d lattice):\n", reps, n, model.lattice.nx,
               model.lattice.ny, model.lattice.nz);
   std::printf("  ksom as configured: %s\n", describe(configured).c_str());
   std::printf("                                          %8.1f ns  (%.1f nodes examined per step)\n", best[4],
               double(examined_c) / (double(n) * reps));
+  if (configured.continuous)
+    std::printf("    of which: k-nearest search %.1f ns, + kernel and Ā blend %.1f ns, + Ḡ and θ_map %.1f ns\n", part[0],
+                part[1], part[2]);
   std::printf("  ksom paper-literal (warm-started exact winner search) %8.1f ns  (%.1f nodes examined per step)\n", best[0],
               double(examined) / (double(n) * reps));
   std::printf("  ksom paper-literal (brute-force winner search)        %8.1f ns\n", best[1]);

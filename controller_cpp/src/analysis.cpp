@@ -125,7 +125,8 @@ std::vector<DiagnosisRow> diagnose(const StereoForwardMap& forward, const KsomSe
   auto inverse_error = [&](const Vec6& q, const Mat64& a) {
     const Mat46 lj = forward.image_jacobian(q);
     const Eigen::Matrix4d p = lj * weighted_pseudo_inverse(lj, wis);
-    return Eigen::JacobiSVD<Eigen::Matrix4d>(lj * a - p).singularValues()[0];
+    // On the image motions the arm can make (range of LJ): (LJ·Ā − I)·P = LJ·Ā·P − P.
+    return Eigen::JacobiSVD<Eigen::Matrix4d>(lj * a * p - p).singularValues()[0];
   };
   int previous = -1;
   Mat64 a_previous = Mat64::Zero();

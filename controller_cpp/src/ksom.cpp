@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 namespace ctrl {
@@ -196,7 +197,7 @@ void KsomServoMap::nearest(const Vec4& u, int start, int k, std::vector<std::pai
   const size_t want = static_cast<size_t>(std::clamp(k + 1, 1, n));
   out.clear();
   if (start < 0 || start >= n) {
-    for (int j = 0; j < n; ++j) out.emplace_back((w[j] - u).norm(), j);
+    for (int j = 0; j < n; ++j) out.emplace_back((w[j] - u).squaredNorm(), j);
     std::partial_sort(out.begin(), out.begin() + want, out.end());
     out.resize(want);
     examined_ = n;
@@ -221,18 +222,20 @@ void KsomServoMap::nearest(const Vec4& u, int start, int k, std::vector<std::pai
   const double da = std::sqrt(da2);
   // Any node j among the k+1 nearest has |w_j − u| <= D (the current (k+1)-th
   // distance), so |w_j − w_a| <= D + |u − w_a|: scanning a's list up to that bound is exact.
+  double bound = std::numeric_limits<double>::infinity();
   for (const auto& [dist, j] : by_distance_[a]) {
-    if (out.size() == want && dist > da + out.back().first) break;
-    const double d = (w[j] - u).norm();
+    if (dist > bound) break;
+    const double d2 = (w[j] - u).squaredNorm();
     ++examined;
     if (out.size() < want) {
-      out.emplace_back(d, j);
-    } else if (d < out.back().first) {
-      out.back() = {d, j};
+      out.emplace_back(d2, j);
+    } else if (d2 < out.back().first) {
+      out.back() = {d2, j};
     } else {
       continue;
     }
     for (size_t i = out.size() - 1; i > 0 && out[i] < out[i - 1]; --i) std::swap(out[i], out[i - 1]);
+    if (out.size() == want) bound = da + std::sqrt(out.back().first);
   }
   examined_ = examined;
 }
@@ -254,24 +257,21 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
   const double rho = o.rho * spacing_;
   const double c = -1 / (2 * rho * rho);
   const size_t k = std::min<size_t>(scratch_.size(), std::max(1, o.neighbours));
-  const double base = scratch_.size() > k ? std::exp(c * scratch_[k].first * scratch_[k].first) : 0.0;
+  const double base = scratch_.size() > k ? std::exp(c * scratch_[k].first) : 0.0;
   double s = 0;
   out.A.setZero();
-  out.N.setZero();
   out.G.setZero();
   Vec6 offset = Vec6::Zero();
   out.nodes = 0;
   for (size_t i = 0; i < k; ++i) {
-    const double d = scratch_[i].first;
-    const double h = std::exp(c * d * d) - base;
+    const double h = std::exp(c * scratch_[i].first) - base;
     if (h <= 0) continue;
     const int j = scratch_[i].second;
     s += h;
     ++out.nodes;
     out.A.noalias() += h * blended_[j];
     if (need_null) {
-      out.N.noalias() += h * null_[j];
-      if (o.null_corrections > 0) out.G.noalias() += h * pinv_[j];
+      out.G.noalias() += h * pinv_[j];
       offset.noalias() += h * offset_[j];
     }
   }
@@ -286,9 +286,11 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
   const double inv = 1 / s;
   out.A *= inv;
   if (need_null) {
-    out.N *= inv;
     out.G *= inv;
     out.theta_map.noalias() = inv * offset + out.A * u;
+    // N = I − Ā Ḡ: at a node exactly the node's projector (Ā_γ G_γ = I − N_γ);
+    // formed only for diagnostics — the law applies it to a vector (null_step).
+    if (with_null) out.N = Mat66::Identity() - out.A * out.G;
   }
 }
 

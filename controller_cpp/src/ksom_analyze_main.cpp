@@ -5,10 +5,12 @@
 #include <algorithm>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <iostream>
 
 #include "controller/analysis.hpp"
 #include "controller/cli.hpp"
+#include "controller/laws.hpp"
 #include "controller/model_file.hpp"
 #include "controller/settings.hpp"
 
@@ -23,14 +25,76 @@ const char* kHelp = R"(usage: ksom_analyze [options]
   --cameras FILE      camera model to evaluate with (default: the configured one)
   --eigenvalues FILE  CSV: node, eigenvalues (re, im) of LJ(θ_γ)·W^-1/2·ΣhA   [ksom_eigenvalues.csv]
   --errors FILE       CSV: node, coarse/fine positioning error at w_γ (px, mm) [ksom_centre_errors.csv]
+  --diagnose DIR      issue 14's diagnosis curves into DIR/ksom_diagnosis_<task>_<law>.csv: the
+                      paper's line and ellipse in the kinematic loop (30 Hz, 40 ms late, 0.03 px,
+                      from home, feed-forward), the paper-literal law and the configured one; per
+                      step |LJ(θ)·Ā − P| at the joints and at θ_γ, drift |θ − θ_map(u)|, jump of Ā
+                      at winner changes (the model is used here only, never in the law)
   --help              this text
 Prints a summary (share of nodes with the three non-null eigenvalues within
 0.2 of 1, error quantiles) on stdout.
 )";
 
+Eigen::Vector3d vec3(const YAML::Node& n) { return {n[0].as<double>(), n[1].as<double>(), n[2].as<double>()}; }
+
+void write_diagnosis(const rig::Rig& rig, const ArmSettings& s, const KsomModel& m, const StereoForwardMap& fwd,
+                     const std::string& dir) {
+  const YAML::Node t = rig.raw["tasks"];
+  const Eigen::Vector3d la = vec3(t["line"]["from"]), lb = vec3(t["line"]["to"]);
+  const double line_T = (lb - la).norm() / t["line"]["speed_m_s"].as<double>();
+  const double ea = t["ellipse"]["a"].as<double>(), eb = t["ellipse"]["b"].as<double>();
+  const double ey0 = t["ellipse"]["y0"].as<double>(), ez0 = t["ellipse"]["z0"].as<double>();
+  const double period = t["ellipse"]["period_s"].as<double>();
+  struct Task {
+    std::string name;
+    std::function<Eigen::Vector3d(double)> target;
+    double duration;
+  };
+  const Task tasks[] = {
+      {"line", [=](double x) { return Eigen::Vector3d(la + (lb - la) * std::clamp(x / line_T, 0.0, 1.0)); }, line_T},
+      {"ellipse", [=](double x) {
+         const double a = 2 * M_PI * x / period;
+         return Eigen::Vector3d(ea * std::sin(a), ey0 + eb * std::cos(a), ez0);
+       }, period}};
+  const std::pair<std::string, KsomServoOptions> laws[] = {{"paper", KsomServoOptions{}}, {"configured", s.servo}};
+  const double dt = 1.0 / 30;
+  const PlantOptions plant{0.040, 0.03, 1};
+  for (const auto& [law_name, o] : laws) {
+    const KsomServoMap map(m, s.servo_sigma, o.null_rank);
+    for (const Task& task : tasks) {
+      int winner = -1;
+      Vec4 integral = Vec4::Zero();
+      auto law = [&](bool ff) {
+        return [&, ff](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) {
+          const KsomLawOutput out = ksom_law(map, o, uc, ut, ff ? ud : Vec4::Zero(), s.kp, winner, &q, &integral, dt);
+          winner = out.winner;
+          return out.qdot;
+        };
+      };
+      const Eigen::Vector3d start = task.target(0);
+      const ServoRun approach = run_servo(fwd, rig.powercube7.home.head<6>(), [start](double) { return start; },
+                                          law(false), dt, 300, plant);
+      const ServoRun run = run_servo(fwd, approach.q_final, task.target, law(true), dt, int(task.duration / dt), plant);
+      const std::string path = dir + "/ksom_diagnosis_" + task.name + "_" + law_name + ".csv";
+      std::ofstream f(path);
+      if (!f) throw UsageError("cannot write " + path);
+      f << "# ksom law: " << describe(o) << "; kp " << s.kp << " s^-1, feed-forward; kinematic loop, 30 Hz, 40 ms, 0.03 px\n";
+      f << "t_s,error_px,error_mm,winner,inverse_error_actual,inverse_error_node,drift_rad,a_jump\n";
+      const auto rows = diagnose(fwd, map, o, run);
+      for (size_t k = 0; k < rows.size(); ++k) {
+        const DiagnosisRow& d = rows[k];
+        char line[256];
+        std::snprintf(line, sizeof line, "%.4f,%.5f,%.4f,%d,%.5f,%.5f,%.5f,%.5f\n", k * dt, d.error_px, d.error_mm,
+                      d.winner, d.inverse_error_actual, d.inverse_error_node, d.drift_rad, d.a_jump);
+        f << line;
+      }
+    }
+  }
+}
+
 int run(int argc, char** argv) {
   std::string rig_name = "powercube7", model_path, cameras_file, eig_file = "ksom_eigenvalues.csv",
-              err_file = "ksom_centre_errors.csv";
+              err_file = "ksom_centre_errors.csv", diagnose_dir;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {
@@ -39,7 +103,8 @@ int run(int argc, char** argv) {
     } else if (take_option(argc, argv, i, "--rig", &rig_name) || take_option(argc, argv, i, "--model", &model_path) ||
                take_option(argc, argv, i, "--cameras", &cameras_file) ||
                take_option(argc, argv, i, "--eigenvalues", &eig_file) ||
-               take_option(argc, argv, i, "--errors", &err_file)) {
+               take_option(argc, argv, i, "--errors", &err_file) ||
+               take_option(argc, argv, i, "--diagnose", &diagnose_dir)) {
     } else {
       throw UsageError("unknown argument '" + a + "' (see --help)");
     }
@@ -77,6 +142,7 @@ int run(int argc, char** argv) {
     fine_mm.push_back(e.fine_mm);
   }
   std::sort(fine_mm.begin(), fine_mm.end());
+  if (!diagnose_dir.empty()) write_diagnosis(rig, s, m, forward, diagnose_dir);
   std::printf("model %s: %dx%dx%d, W = diag(%g,%g,%g,%g,%g,%g), %lld patterns, seed %llu, cameras %s\n",
               model_path.c_str(), m.lattice.nx, m.lattice.ny, m.lattice.nz, m.weights[0], m.weights[1], m.weights[2],
               m.weights[3], m.weights[4], m.weights[5], static_cast<long long>(meta.patterns),

@@ -134,7 +134,7 @@ TEST(KsomServoMap, NullSpaceTermLeavesTheTaskErrorUnchangedToFirstOrder) {
                                               ideal.model.lattice.coords(i)[1], ideal.model.lattice.coords(i)[2]);
       const Vec4 u = ideal.model.w[i] + prng.uniform() * (ideal.model.w[j] - ideal.model.w[i]);
       KsomBlend b;
-      map.blend(u, -1, o, b);
+      map.blend(u, -1, o, b, true);
       const Mat46 lj = ideal.fwd.image_jacobian(b.theta_map);
       worst = std::max(worst, (lj * b.N).norm() / (lj.norm() * b.N.norm()));
       // First order: a small pull step moves the features by far less than a
@@ -142,7 +142,8 @@ TEST(KsomServoMap, NullSpaceTermLeavesTheTaskErrorUnchangedToFirstOrder) {
       Vec6 d;
       for (int k = 0; k < 6; ++k) d[k] = prng.normal();
       d *= 1e-4 / d.norm();
-      const Vec6 step = b.N * d;
+      const Vec6 step = b.null_step(d, o.null_corrections);
+      EXPECT_LT((step - b.N * b.N * d).norm(), 1e-9 * d.norm());  // one correction: N² d
       const Vec4 moved = ideal.fwd(b.theta_map + step) - ideal.fwd(b.theta_map);
       EXPECT_LT(moved.norm(), 0.1 * lj.norm() * step.norm() + 1e-9) << "W3 " << w3;
     }

@@ -182,4 +182,36 @@ def ksom_figures(folder: Path) -> list[tuple[str, Path]]:
         ax.semilogy(np.arange(len(d)), d["fine_mm"], ".", markersize=3)
         ax.set(xlabel="node", ylabel="error (mm)", title="Fig. 5: positioning error at each node centre")
         out.append(("KSOM positioning error at the node centres (Fig. 5)", save(fig, folder, "ksom-fig5.png")))
+    return out + ksom_diagnosis_figures(folder)
+
+
+def ksom_diagnosis_figures(folder: Path) -> list[tuple[str, Path]]:
+    """Issue 14's diagnosis curves (ksom_analyze --diagnose): per task, the paper-literal
+    and the configured ksom law side by side. The model enters this analysis only."""
+    out = []
+    for task in ("line", "ellipse"):
+        files = {law: folder / f"ksom_diagnosis_{task}_{law}.csv" for law in ("paper", "configured")}
+        files = {law: f for law, f in files.items() if f.exists()}
+        if not files:
+            continue
+        fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+        for law, f in files.items():
+            rows = [line for line in f.read_text().splitlines() if not line.startswith("#")]
+            d = np.genfromtxt(rows, delimiter=",", names=True)
+            t = d["t_s"]
+            axes[0].semilogy(t, np.maximum(d["error_mm"], 1e-3), label=f"{law}")
+            axes[1].plot(t, d["inverse_error_actual"], label=f"{law}: at the arm's θ")
+            axes[1].plot(t, d["inverse_error_node"], "--", label=f"{law}: at the winner's θ_γ")
+            axes[2].plot(t, d["drift_rad"], label=law)
+            jumps = d["a_jump"] > 0
+            axes[3].plot(t[jumps], d["a_jump"][jumps], ".", markersize=4, label=law)
+        axes[0].set(ylabel="|tip − target| (mm)")
+        axes[1].set(ylabel="‖LJ·Ā·P − P‖", ylim=(0, 1.0))
+        axes[2].set(ylabel="‖θ − θ_map(u)‖ (rad)")
+        axes[3].set(ylabel="‖ΔĀ‖/‖Ā‖ at winner changes", xlabel="t (s)")
+        for ax in axes:
+            ax.legend(fontsize=7)
+        axes[0].set_title(f"{task}: error of the learnt inverse, null-space drift, jump of Ā (kinematic loop)")
+        out.append((f"KSOM diagnosis, {task}: paper-literal vs configured law",
+                    save(fig, folder, f"ksom-diagnosis-{task}.png")))
     return out

@@ -115,6 +115,11 @@ def run(args) -> int:
         folder = out / f"ksom-analysis-{weighting}"
         folder.mkdir(exist_ok=True)
         models.analyze(path, "powercube7", folder)
+        # Issue 14's diagnosis curves of this model (kinematic loop; the model only in the analysis).
+        subprocess.run([str(models.KSOM_ANALYZE), "--rig", "powercube7", "--model", str(path),
+                        "--eigenvalues", str(folder / "ksom_eigenvalues.csv"),
+                        "--errors", str(folder / "ksom_centre_errors.csv"), "--diagnose", str(folder)],
+                       check=True, stdout=subprocess.DEVNULL)
         say(f"{weighting} KSOM: {path.name} ({seconds:.1f} s), ksom_analyze → {folder}")
     entries = [run_experiment(e, trained[e.weighting]["model"] if e.weighting else None, out, runs)
                for e in selected]

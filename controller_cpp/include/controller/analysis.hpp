@@ -59,8 +59,9 @@ ServoRun run_servo(const StereoForwardMap& forward, const Vec6& q0,
 
 // Issue 14's diagnosis along a recorded trajectory (the model is used here
 // only, never in the law): per step the error of the learnt inverse
-// ‖LJ(θ)·Ā(u) − P(θ)‖ (P = LJ(LJ)⁺, the best any inverse can do; spectral
-// norm) at the actual joints and at the winner's θ_γ, the null-space drift
+// ‖LJ(θ)·Ā(u)·P − P‖ (P = LJ(LJ)⁺, the projector onto the image motions the
+// arm can make — two views of one point — so the untrained fourth direction
+// does not count; spectral norm; 0 for the exact inverse) at the actual joints and at the winner's θ_γ, the null-space drift
 // ‖θ − θ_map(u)‖ (rad) and the jump ‖Ā_k − Ā_{k−1}‖ / ‖Ā_{k−1}‖ when the
 // winner changes (0 otherwise).
 struct DiagnosisRow {

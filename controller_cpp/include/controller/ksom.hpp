@@ -121,13 +121,14 @@ struct KsomServoOptions {
   int neighbours = 16;
   double rho = 0.5;           // × median distance between lattice-neighbour centres
   // Null-space pull θ̇ += K_n N(u) (θ_map(u) − θ) towards the coarse move of
-  // Eq. (28); N blended like Ā from per-node projectors. 0: off.
+  // Eq. (28); the projector N = I − Ā Ḡ with Ḡ blended like Ā from the
+  // per-node (W-metric, rank-r) Ā_γ⁺ precomputed at start (N_γ = I − Ā_γ Ā_γ⁺
+  // at a node). 0: off.
   double null_gain = 0;       // s⁻¹
   int null_rank = 3;          // rank of Ā_γ whose complement N_γ projects on (3: LJ is rank 3)
-  // A blend of projectors is not a projector: its range leaks into the range of
+  // A blended projector is not a projector: its range leaks into the range of
   // the blended Ā, and a P loop turns that leak into a steady-state error. Each
-  // correction p -= Ā (Ḡ p), Ḡ the blend of the per-node Ā_γ⁺ (precomputed),
-  // cuts the leak by one more order. 0: the plain blend.
+  // correction p -= Ā (Ḡ p) cuts the leak by one more order. 0: the plain blend.
   int null_corrections = 1;
   // Integral action on the image error (the map's inverse error leaves a
   // velocity-proportional lag under feed-forward): v += K_i ∫e, the integral
@@ -137,8 +138,10 @@ struct KsomServoOptions {
   double integral_limit = 5;
 };
 
-// The map blended at one input: Ā (rad/px), N (projector onto the map's null
-// space in the W metric) and θ_map (the coarse move), plus the nodes used.
+// The map blended at one input: Ā (rad/px), Ḡ (its blended left inverse),
+// θ_map (the coarse move), plus the nodes used; N (projector onto the map's
+// null space in the W metric) is formed only for diagnostics (with_null) or at
+// the winner (continuous = false).
 struct KsomBlend {
   int winner = -1;
   Mat64 A = Mat64::Zero();
@@ -146,10 +149,12 @@ struct KsomBlend {
   Eigen::Matrix<double, 4, 6> G = Eigen::Matrix<double, 4, 6>::Zero();  // blend of Ā_γ⁺ (W metric, rank r)
   Vec6 theta_map = Vec6::Zero();
   int nodes = 0;              // nodes with weight > 0
-  // The pull direction N d with `corrections` leak corrections (see KsomServoOptions).
+  // The pull direction (I − Ā Ḡ)^(1+corrections) d (see KsomServoOptions): at
+  // a node N_γ d exactly; between nodes a blend whose leak into the range of
+  // Ā each correction cuts by one more order. Vector products only.
   Vec6 null_step(const Vec6& d, int corrections) const {
-    Vec6 p = N * d;
-    for (int i = 0; i < corrections; ++i) p.noalias() -= A * (G * p);
+    Vec6 p = d;
+    for (int i = 0; i <= corrections; ++i) p.noalias() -= A * (G * p);
     return p;
   }
 };
@@ -176,9 +181,9 @@ class KsomServoMap {
   const Vec6& coarse_offset(int node) const { return offset_[node]; }
   // W^{-1/2}-metric rank-r pseudo-inverse of Ā_γ (4×6), precomputed.
   const Eigen::Matrix<double, 4, 6>& map_pseudo_inverse(int node) const { return pinv_[node]; }
-  // The k nearest nodes to u, exact, ascending distance (warm-started from
-  // `start` by the triangle inequality; start < 0: brute force). k+1 are
-  // returned when available (the (k+1)-th sets the kernel's zero).
+  // The k nearest nodes to u as (squared distance, node), exact, ascending
+  // (warm-started from `start` by the triangle inequality; start < 0: brute
+  // force). k+1 are returned when available (the (k+1)-th sets the kernel's zero).
   void nearest(const Vec4& u, int start, int k, std::vector<std::pair<double, int>>& out) const;
   // Ā, N, θ_map at u (continuous or winner-only, per `options`); N and θ_map
   // only when the pull is on or `with_null` (diagnostics).
