@@ -203,23 +203,11 @@ void KsomServoMap::nearest(const Vec4& u, int start, int k, std::vector<std::pai
     examined_ = n;
     return;
   }
-  // Anchor: descend over lattice neighbours from `start` (a good anchor keeps the scan short).
-  int a = start;
-  double da2 = (w[a] - u).squaredNorm();
-  int examined = 1;
-  for (bool moved = true; moved;) {
-    moved = false;
-    for (int j : lattice_neighbours_[a]) {
-      const double d = (w[j] - u).squaredNorm();
-      ++examined;
-      if (d < da2) {
-        da2 = d;
-        a = j;
-        moved = true;
-      }
-    }
-  }
-  const double da = std::sqrt(da2);
+  // Anchor: the start node itself (the previous winner: near u at servo rates;
+  // any anchor gives the exact result, a far one only a longer scan).
+  const int a = start;
+  const double da = (w[a] - u).norm();
+  int examined = 0;
   // Any node j among the k+1 nearest has |w_j − u| <= D (the current (k+1)-th
   // distance), so |w_j − w_a| <= D + |u − w_a|: scanning a's list up to that bound is exact.
   double bound = std::numeric_limits<double>::infinity();
