@@ -210,9 +210,9 @@ void KsomServoMap::nearest(const Vec4& u, int start, int k, std::vector<std::pai
   int examined = 0;
   // Any node j among the k+1 nearest has |w_j − u| <= D (the current (k+1)-th
   // distance), so |w_j − w_a| <= D + |u − w_a|: scanning a's list up to that bound is exact.
-  double bound = std::numeric_limits<double>::infinity();
+  // (|w_j − w_a| > da + D  ⇔  |w_j − w_a| > da and (|w_j − w_a| − da)² > D²: no square root.)
   for (const auto& [dist, j] : by_distance_[a]) {
-    if (dist > bound) break;
+    if (out.size() == want && dist > da && (dist - da) * (dist - da) > out.back().first) break;
     const double d2 = (w[j] - u).squaredNorm();
     ++examined;
     if (out.size() < want) {
@@ -223,7 +223,6 @@ void KsomServoMap::nearest(const Vec4& u, int start, int k, std::vector<std::pai
       continue;
     }
     for (size_t i = out.size() - 1; i > 0 && out[i] < out[i - 1]; --i) std::swap(out[i], out[i - 1]);
-    if (out.size() == want) bound = da + std::sqrt(out.back().first);
   }
   examined_ = examined;
 }
@@ -244,15 +243,19 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
   out.winner = scratch_.front().second;
   const double rho = o.rho * spacing_;
   const double c = -1 / (2 * rho * rho);
-  const size_t k = std::min<size_t>(scratch_.size(), std::max(1, o.neighbours));
+  const size_t k = std::min<size_t>({scratch_.size(), static_cast<size_t>(std::max(1, o.neighbours)), 64});
   const double base = scratch_.size() > k ? std::exp(c * scratch_[k].first) : 0.0;
   double s = 0;
   out.A.setZero();
   out.G.setZero();
   Vec6 offset = Vec6::Zero();
   out.nodes = 0;
+  // The kernel of all k nodes at once (Eigen's vectorised exp; no heap: k <= 64).
+  Eigen::Array<double, Eigen::Dynamic, 1, 0, 65, 1> weights(static_cast<Eigen::Index>(k));
+  for (size_t i = 0; i < k; ++i) weights[static_cast<Eigen::Index>(i)] = c * scratch_[i].first;
+  weights = weights.exp() - base;
   for (size_t i = 0; i < k; ++i) {
-    const double h = std::exp(c * scratch_[i].first) - base;
+    const double h = weights[static_cast<Eigen::Index>(i)];
     if (h <= 0) continue;
     const int j = scratch_[i].second;
     s += h;

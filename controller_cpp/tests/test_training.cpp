@@ -130,5 +130,41 @@ TEST_F(DefaultModels, WeightedMapRestrainsJointThreeOnTheLine) {
   EXPECT_LT(rms_mm[1], 10.0);
 }
 
+// Issue 14, closed loop with the configured ksom law (continuous map, pull,
+// integral) on the rig's trained weighted map: from home, through the rig's
+// measurement path (30 Hz, 40 ms late, 0.03 px), the paper's line with
+// feed-forward. Modest bounds; the study's numbers are in bench/RESULTS.md.
+TEST_F(DefaultModels, ConfiguredKsomLawTracksTheLineFromHome) {
+  const KsomModel m = train(100);
+  const Eigen::Vector3d a(0.3, 0.7, 0.05), b(-0.2, 0.6, 0.28);
+  const double T = (b - a).norm() / 0.02, dt = 1.0 / 30;
+  auto line = [&](double t) { return Eigen::Vector3d(a + (b - a) * std::clamp(t / T, 0.0, 1.0)); };
+  const PlantOptions plant{0.04, 0.03, 7};
+  double rms[2];
+  for (int k = 0; k < 2; ++k) {
+    const KsomServoOptions o = k == 0 ? r.settings.servo : KsomServoOptions{};
+    ASSERT_TRUE(k == 1 || o.null_gain > 0) << "config's ksom.servo has no null-space pull";
+    const KsomServoMap map(m, r.settings.servo_sigma, o.null_rank);
+    int winner = -1;
+    Vec4 integral = Vec4::Zero();
+    auto law = [&](bool ff) {
+      return [&, ff](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) {
+        const KsomLawOutput out = ksom_law(map, o, uc, ut, ff ? ud : Vec4::Zero(), r.settings.kp, winner, &q, &integral, dt);
+        winner = out.winner;
+        return out.qdot;
+      };
+    };
+    const ServoRun approach = run_servo(r.forward, r.rig.powercube7.home.head<6>(), [&](double) { return a; },
+                                        law(false), dt, 300, plant);
+    const ServoRun run = run_servo(r.forward, approach.q_final, line, law(true), dt, int(T / dt), plant);
+    double sum = 0;
+    const size_t first = run.error_mm.size() / 10;
+    for (size_t i = first; i < run.error_mm.size(); ++i) sum += run.error_mm[i] * run.error_mm[i];
+    rms[k] = std::sqrt(sum / double(run.error_mm.size() - first));
+  }
+  EXPECT_LT(rms[0], 1.0) << "configured law, line r.m.s. mm";
+  EXPECT_LT(rms[0], 0.5 * rms[1]) << "configured " << rms[0] << " mm vs paper-literal " << rms[1] << " mm";
+}
+
 }  // namespace
 }  // namespace ctrl
