@@ -24,6 +24,28 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const Vec4& u_c, const Vec4& u_t
   return out;
 }
 
+KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options, const Vec4& u_c,
+                       const Vec4& u_t, const Vec4& udot_t, double kp, int previous_winner, const Vec6* q,
+                       Vec4* integral, double dt) {
+  KsomBlend b;
+  const bool pull = options.null_gain > 0 && q != nullptr;
+  KsomServoOptions o = options;
+  if (!pull) o.null_gain = 0;
+  map.blend(u_c, previous_winner, o, b);
+  KsomLawOutput out;
+  out.winner = b.winner;
+  const Vec4 e = u_t - u_c;
+  Vec4 v = udot_t + kp * e;
+  if (integral && options.integral_gain > 0) {
+    if (options.integral_leak_s > 0) *integral *= std::max(0.0, 1 - dt / options.integral_leak_s);
+    *integral = (*integral + e * dt).cwiseMax(-options.integral_limit).cwiseMin(options.integral_limit);
+    v += options.integral_gain * *integral;
+  }
+  out.qdot.noalias() = b.A * v;
+  if (pull) out.qdot.noalias() += options.null_gain * b.null_step(b.theta_map - *q, options.null_corrections);
+  return out;
+}
+
 Mat64 weighted_pseudo_inverse(const Mat46& lj, const Vec6& w_inv_sqrt) {
   const Mat46 ljw = lj * w_inv_sqrt.asDiagonal();
   const Eigen::CompleteOrthogonalDecomposition<Mat46> cod(ljw);
