@@ -12,11 +12,15 @@ import pytest
 from rigcommon.netns import isolation_problem
 
 
+_ALREADY_THERE: set[int] = set()
+
+
 def pytest_sessionstart(session):
     problem = isolation_problem()
     if problem:
         pytest.exit(f"pytest: {problem}; run the tests through tools/isolate "
                     "(`make test`, or `tools/isolate .venv/bin/python -m pytest ...`).", returncode=3)
+    _ALREADY_THERE.update(processes_in_namespace())   # the caller's own (a pipe's `tail`, a load generator)
 
 
 def _ancestors(pid: int) -> set[int]:
@@ -31,6 +35,11 @@ def _ancestors(pid: int) -> set[int]:
 
 
 def leftover_processes() -> dict[int, str]:
+    """Processes the tests started that are still running."""
+    return {pid: cmd for pid, cmd in processes_in_namespace().items() if pid not in _ALREADY_THERE}
+
+
+def processes_in_namespace() -> dict[int, str]:
     """Processes in this (private) network namespace that are not pytest or its ancestors."""
     if os.environ.get("RIG_NETNS") == "host":     # the namespace is the machine's: not ours to judge
         return {}

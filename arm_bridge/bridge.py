@@ -85,6 +85,7 @@ class Bridge:
         self._poll_next = 0
         self._next_state_poll = 0.0
         self._state_next = 0
+        self._halted_next = 0
         self._next_traffic = 0.0
         self._pending_reset = self._pending_halt = False
         self.status_seq = self.traffic_seq = 0
@@ -270,8 +271,14 @@ class Bridge:
         self._metrics(now)
 
     def _next_polls(self, now: float, all_states: bool) -> list[tuple[int, int]]:
-        if all_states:          # halted: every state word, and positions (no motion acks carry them)
-            return [(k, c.P_STATE) for k in range(self.n)] + [(k, c.P_POS_STATE_DIO) for k in range(self.n)]
+        if all_states:
+            # halted: state words and positions (no motion acks carry them), as many modules
+            # a cycle as the driving cycle polls (one at least), so the bus load stays the same
+            out = []
+            for _ in range(min(self.n, max(1, self.s.polls_per_cycle // 2))):
+                out += [(self._halted_next, c.P_STATE), (self._halted_next, c.P_POS_STATE_DIO)]
+                self._halted_next = (self._halted_next + 1) % self.n
+            return out
         polls = []
         if now >= self._next_state_poll:
             # one module's full state word at a time, spread over the period: a cycle's
