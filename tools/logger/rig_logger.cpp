@@ -4,19 +4,32 @@
 // descheduled on a loaded 2-core machine; this one drains the queue on the
 // receive thread into an unbounded in-memory queue that a writer thread
 // empties, and reports anything liblcm still had to drop.
-//   rig_logger --lcm-url URL --channels REGEX --output FILE
+//
+// With --zstd LEVEL the writer thread frames each event exactly as an LCM
+// event log does and streams the bytes through zstd (one zstd frame, the
+// standard format: `zstd -d` gives back the plain log byte for byte). The
+// compression itself runs on zstd's own worker threads (--zstd-workers), so
+// the writer thread only hands over buffers; the stream is flushed every
+// second, so a logger killed with SIGKILL leaves a log readable up to then.
+//   rig_logger --lcm-url URL --channels REGEX --output FILE [--zstd LEVEL [--zstd-workers N]]
 #include <lcm/lcm-cpp.hpp>
 #include <poll.h>
+#include <zstd.h>
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <deque>
+#include <memory>
 #include <mutex>
+#include <stdexcept>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "rig_common/config.hpp"
 #include "rig_common/netns.hpp"
@@ -32,10 +45,103 @@ struct Event {
   std::string data;
 };
 
+// Where the event bytes go: a plain LCM log (liblcm's own writer) or a zstd
+// stream of the same bytes.
+class Sink {
+ public:
+  virtual ~Sink() = default;
+  virtual void write(int64_t eventnum, const Event& e) = 0;
+  virtual void flush() = 0;
+  virtual void close() = 0;
+};
+
+class PlainSink : public Sink {
+ public:
+  explicit PlainSink(const std::string& path) : log_(path, "w") {
+    if (!log_.good()) throw std::runtime_error(std::strerror(errno));
+  }
+  void write(int64_t eventnum, const Event& e) override {
+    lcm::LogEvent ev{};
+    ev.eventnum = eventnum;
+    ev.timestamp = e.utime;
+    ev.channel = e.channel;
+    ev.datalen = static_cast<int32_t>(e.data.size());
+    ev.data = const_cast<char*>(e.data.data());
+    log_.writeEvent(&ev);
+  }
+  void flush() override { std::fflush(log_.getFilePtr()); }
+  void close() override { flush(); }
+
+ private:
+  lcm::LogFile log_;
+};
+
+class ZstdSink : public Sink {
+ public:
+  ZstdSink(const std::string& path, int level, int workers)
+      : file_(std::fopen(path.c_str(), "wb")), cctx_(ZSTD_createCCtx()), out_(ZSTD_CStreamOutSize()) {
+    if (!file_) throw std::runtime_error(std::strerror(errno));
+    check(ZSTD_CCtx_setParameter(cctx_, ZSTD_c_compressionLevel, level));
+    check(ZSTD_CCtx_setParameter(cctx_, ZSTD_c_checksumFlag, 1));
+    if (workers > 0) check(ZSTD_CCtx_setParameter(cctx_, ZSTD_c_nbWorkers, workers));
+  }
+  ~ZstdSink() override {
+    ZSTD_freeCCtx(cctx_);
+    if (file_) std::fclose(file_);
+  }
+  void write(int64_t eventnum, const Event& e) override {
+    // The LCM event log record: sync word, event number, timestamp, channel
+    // length, data length (all big-endian), channel, data.
+    unsigned char head[28];
+    put32(head, 0xEDA1DA01u);
+    put64(head + 4, static_cast<uint64_t>(eventnum));
+    put64(head + 12, static_cast<uint64_t>(e.utime));
+    put32(head + 20, static_cast<uint32_t>(e.channel.size()));
+    put32(head + 24, static_cast<uint32_t>(e.data.size()));
+    feed(head, sizeof head, ZSTD_e_continue);
+    feed(e.channel.data(), e.channel.size(), ZSTD_e_continue);
+    feed(e.data.data(), e.data.size(), ZSTD_e_continue);
+  }
+  void flush() override {
+    feed(nullptr, 0, ZSTD_e_flush);
+    std::fflush(file_);
+  }
+  void close() override {
+    feed(nullptr, 0, ZSTD_e_end);
+    std::fflush(file_);
+  }
+
+ private:
+  static void put32(unsigned char* p, uint32_t v) {
+    for (int i = 0; i < 4; ++i) p[i] = static_cast<unsigned char>(v >> (24 - 8 * i));
+  }
+  static void put64(unsigned char* p, uint64_t v) {
+    for (int i = 0; i < 8; ++i) p[i] = static_cast<unsigned char>(v >> (56 - 8 * i));
+  }
+  static size_t check(size_t code) {
+    if (ZSTD_isError(code)) throw std::runtime_error(ZSTD_getErrorName(code));
+    return code;
+  }
+  void feed(const void* data, size_t size, ZSTD_EndDirective mode) {
+    ZSTD_inBuffer in{data, size, 0};
+    for (;;) {
+      ZSTD_outBuffer out{out_.data(), out_.size(), 0};
+      const size_t left = check(ZSTD_compressStream2(cctx_, &out, &in, mode));
+      if (out.pos && std::fwrite(out_.data(), 1, out.pos, file_) != out.pos)
+        throw std::runtime_error(std::strerror(errno));
+      // continue: done once zstd took all input; flush/end: once nothing is left to write.
+      if (mode == ZSTD_e_continue ? in.pos == in.size : left == 0) break;
+    }
+  }
+
+  std::FILE* file_;
+  ZSTD_CCtx* cctx_;
+  std::vector<char> out_;
+};
+
 class Writer {
  public:
-  explicit Writer(const std::string& path) : log_(path, "w") {}
-  bool good() const { return log_.good(); }
+  explicit Writer(std::unique_ptr<Sink> sink) : sink_(std::move(sink)) {}
 
   void push(Event e) {
     {
@@ -45,21 +151,18 @@ class Writer {
     cv_.notify_one();
   }
 
+  // A write error (disk full) stops the logger: it must not go on pretending to record.
   void run() {
-    std::unique_lock<std::mutex> lock(mutex_);
-    for (;;) {
-      cv_.wait(lock, [&] { return !queue_.empty() || done_; });
-      while (!queue_.empty()) {
-        Event e = std::move(queue_.front());
-        queue_.pop_front();
-        lock.unlock();
-        write(e);
-        lock.lock();
-      }
-      if (done_) break;
+    try {
+      drain();
+    } catch (const std::exception& exc) {
+      std::fprintf(stderr, "rig_logger: write failed: %s\n", exc.what());
+      failed_ = true;
+      g_stop = true;
     }
-    std::fflush(log_.getFilePtr());
   }
+
+  bool failed() const { return failed_; }
 
   void finish() {
     {
@@ -72,18 +175,39 @@ class Writer {
   long long written() const { return written_; }
 
  private:
-  void write(const Event& e) {
-    lcm::LogEvent ev{};
-    ev.eventnum = written_;
-    ev.timestamp = e.utime;
-    ev.channel = e.channel;
-    ev.datalen = static_cast<int32_t>(e.data.size());
-    ev.data = const_cast<char*>(e.data.data());
-    log_.writeEvent(&ev);
-    ++written_;
+  // Takes the whole queue at once (one lock per batch, not per event) and
+  // flushes the file at least once a second while events keep coming.
+  void drain() {
+    using clock = std::chrono::steady_clock;
+    auto last_flush = clock::now();
+    bool dirty = false;
+    std::deque<Event> batch;
+    std::unique_lock<std::mutex> lock(mutex_);
+    for (;;) {
+      cv_.wait_for(lock, std::chrono::milliseconds(200), [&] { return !queue_.empty() || done_; });
+      batch.swap(queue_);
+      const bool done = done_;
+      lock.unlock();
+      for (const Event& e : batch) {
+        sink_->write(written_, e);
+        ++written_;
+      }
+      dirty = dirty || !batch.empty();
+      batch.clear();
+      if (dirty && clock::now() - last_flush > std::chrono::seconds(1)) {
+        sink_->flush();
+        last_flush = clock::now();
+        dirty = false;
+      }
+      lock.lock();
+      if (done && queue_.empty()) break;
+    }
+    lock.unlock();
+    sink_->close();
   }
 
-  lcm::LogFile log_;
+  std::atomic<bool> failed_{false};
+  std::unique_ptr<Sink> sink_;
   std::mutex mutex_;
   std::condition_variable cv_;
   std::deque<Event> queue_;
@@ -95,10 +219,12 @@ class Writer {
 
 int main(int argc, char** argv) {
   std::string url, channels = ".*", output;
+  int zstd_level = 0, zstd_workers = 1;   // level 0: a plain LCM log
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {
-      std::printf("usage: rig_logger [--lcm-url URL] [--channels REGEX] --output FILE\n");
+      std::printf("usage: rig_logger [--lcm-url URL] [--channels REGEX] --output FILE "
+                  "[--zstd LEVEL [--zstd-workers N]]\n");
       return 0;
     }
     if (i + 1 >= argc) {
@@ -108,6 +234,8 @@ int main(int argc, char** argv) {
     if (a == "--lcm-url") url = argv[++i];
     else if (a == "--channels") channels = argv[++i];
     else if (a == "--output") output = argv[++i];
+    else if (a == "--zstd") zstd_level = std::atoi(argv[++i]);
+    else if (a == "--zstd-workers") zstd_workers = std::atoi(argv[++i]);
     else {
       std::fprintf(stderr, "rig_logger: unknown option %s\n", a.c_str());
       return 2;
@@ -124,11 +252,15 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "rig_logger: cannot open LCM at %s\n", url.c_str());
     return 1;
   }
-  Writer writer(output);
-  if (!writer.good()) {
-    std::fprintf(stderr, "rig_logger: cannot write %s: %s\n", output.c_str(), std::strerror(errno));
+  std::unique_ptr<Sink> sink;
+  try {
+    if (zstd_level > 0) sink = std::make_unique<ZstdSink>(output, zstd_level, zstd_workers);
+    else sink = std::make_unique<PlainSink>(output);
+  } catch (const std::exception& exc) {
+    std::fprintf(stderr, "rig_logger: cannot write %s: %s\n", output.c_str(), exc.what());
     return 1;
   }
+  Writer writer(std::move(sink));
   std::thread writer_thread(&Writer::run, &writer);
   struct Handler {
     Writer* writer;
@@ -149,6 +281,7 @@ int main(int argc, char** argv) {
   }
   writer.finish();
   writer_thread.join();
-  std::fprintf(stderr, "rig_logger: wrote %lld events to %s\n", writer.written(), output.c_str());
-  return 0;
+  std::fprintf(stderr, "rig_logger: wrote %lld events to %s%s\n", writer.written(), output.c_str(),
+               zstd_level > 0 ? " (zstd)" : "");
+  return writer.failed() ? 1 : 0;
 }

@@ -43,7 +43,7 @@ def link_latencies(run_dir: Path) -> dict[tuple[str, str, str], list[float]]:
     logger time minus the publisher's utime, for the messages stamped when
     published (PROCESS_STATUS of every process, ARM_STATUS of the bridge)."""
     out: dict[tuple[str, str, str], list[float]] = {}
-    logs = {"control": run_dir / "rig.lcmlog", **{h: run_dir / f"rig-{h}.lcmlog" for h in HOSTS if h != "control"}}
+    logs = {"control": run_dir / "rig.lcmlog.zst", **{h: run_dir / f"rig-{h}.lcmlog.zst" for h in HOSTS if h != "control"}}
     for to, log in logs.items():
         if not log.exists():
             continue

@@ -108,7 +108,7 @@ def process_specs(args, run_dir: Path, model: Path | None) -> dict[str, ManagedP
     if getattr(args, "feed_forward", False):
         controller.append("--feed-forward")
     argv = {
-        "logger": [str(VENV_BIN / "rig"), "log", "-o", str(run_dir / "rig.lcmlog"), *url],
+        "logger": [str(VENV_BIN / "rig"), "log", "-o", str(run_dir / "rig.lcmlog.zst"), *url],
         "sim_arm": [str(VENV_BIN / "sim_arm"), "--rig", args.rig, *url,
                     *(["--can-loss", str(args.sim_can_loss)] if getattr(args, "sim_can_loss", 0) else [])],
         "arm_bridge": [str(VENV_BIN / "arm_bridge"), "--rig", args.rig, "--can-log", str(run_dir / "can.log"), *url],
@@ -125,7 +125,7 @@ def process_specs(args, run_dir: Path, model: Path | None) -> dict[str, ManagedP
                     argv[name] = enter + argv[name]
             # One more logger per remote host: what that host received, and when (per-link latency).
             argv[f"logger-{host}"] = enter + [str(VENV_BIN / "rig"), "log", "--name", f"logger-{host}", "-o",
-                                              str(run_dir / f"rig-{host}.lcmlog"), *url]
+                                              str(run_dir / f"rig-{host}.lcmlog.zst"), *url]
             names.insert(1, f"logger-{host}")
     return {name: ManagedProcess(name, argv[name], run_dir / f"{name}.log") for name in names}
 
@@ -313,7 +313,7 @@ def lost_in_log(log: Path, results: list[dict]) -> None:
 
 
 def write_results(args, run_dir: Path, results: list[dict], rig_cfg) -> None:
-    log = run_dir / "rig.lcmlog"
+    log = run_dir / "rig.lcmlog.zst"
     if log.exists():
         lost_in_log(log, results)
     (run_dir / "results.json").write_text(json.dumps(results, indent=1))

@@ -1,6 +1,10 @@
-"""rig log: record every channel (or a regex) to a standard LCM event log
+"""rig log: record every channel (or a regex) to an LCM event log
 (build/tools/logger/rig_logger, see its header for why not lcm-logger), write
-a metadata sidecar, and count sequence gaps per channel when it stops."""
+a metadata sidecar, and count sequence gaps per channel when it stops.
+
+The log is zstd-compressed (`*.lcmlog.zst`, logfile.py) unless `--raw` or an
+`-o` name without `.zst` asks for a plain one: the file name always says
+which it is, so `lcm-logplayer` is never handed a compressed file."""
 from __future__ import annotations
 
 import json
@@ -21,11 +25,17 @@ from rigcommon.netns import require_isolated
 
 from .lcm_tools import requested_recv_buf, socket_recv_buffers
 from .procs import die_with_parent
+from .logfile import DEFAULT_LEVEL, SUFFIX, sidecar
 from .messages import log_stats
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("-o", "--output", help="log file (default: rig-YYYYmmdd-HHMMSS.lcmlog)")
+    parser.add_argument("-o", "--output",
+                        help="log file: NAME.lcmlog.zst is compressed, any other name a plain LCM log "
+                             "(default: rig-YYYYmmdd-HHMMSS.lcmlog.zst, .lcmlog with --raw)")
+    parser.add_argument("--raw", action="store_true", help="write a plain LCM log (for lcm-logplayer)")
+    parser.add_argument("--zstd-level", type=int, default=DEFAULT_LEVEL,
+                        help=f"zstd level of a compressed log (default {DEFAULT_LEVEL})")
     parser.add_argument("-c", "--channels", default=".*", help="channel regex (default: all)")
     parser.add_argument("--lcm-url", help="LCM URL (default: LCM_DEFAULT_URL or config/transport.yaml)")
     parser.add_argument("--duration", type=float, help="stop after this many seconds")
@@ -60,16 +70,23 @@ def summarize(path: Path) -> dict:
 def run(args) -> int:
     require_isolated("rig log")
     url = lcm_url(args.lcm_url)
-    out = Path(args.output or datetime.now().strftime("rig-%Y%m%d-%H%M%S.lcmlog"))
+    out = Path(args.output or datetime.now().strftime("rig-%Y%m%d-%H%M%S.lcmlog" + ("" if args.raw else SUFFIX)))
+    compressed = out.name.endswith(SUFFIX)
+    if compressed and args.raw:
+        print(f"rig log: --raw writes a plain log; {out} ends in {SUFFIX}", file=sys.stderr)
+        return 2
     out.parent.mkdir(parents=True, exist_ok=True)
-    meta_path = out.with_name(out.name + ".json")
+    meta_path = sidecar(out)
     meta = metadata(url, args.channels)
+    meta["compression"] = f"zstd level {args.zstd_level}" if compressed else "none"
     binary = REPO_ROOT / "build" / "tools" / "logger" / "rig_logger"
     if not binary.exists():
         print(f"rig log: {binary} not found; run `make build`", file=sys.stderr)
         return 1
-    logger = subprocess.Popen([str(binary), "--lcm-url", url, "--channels", args.channels, "--output", str(out)],
-                              stdout=subprocess.PIPE, text=True, preexec_fn=die_with_parent)
+    argv = [str(binary), "--lcm-url", url, "--channels", args.channels, "--output", str(out)]
+    if compressed:
+        argv += ["--zstd", str(args.zstd_level)]
+    logger = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True, preexec_fn=die_with_parent)
     if logger.stdout.readline().strip() != "ready":   # subscribed: from here on nothing is missed
         logger.wait()
         print(f"rig log: rig_logger failed to start (status {logger.returncode})", file=sys.stderr)
@@ -104,6 +121,7 @@ def run(args) -> int:
         return 1
     meta["stopped"] = datetime.now(timezone.utc).isoformat()
     meta.update(summarize(out) if out.exists() else {"messages": {}, "lost": {}})
+    meta["file"], meta["bytes"] = out.name, out.stat().st_size if out.exists() else 0
     meta_path.write_text(json.dumps(meta, indent=1))
     total = sum(meta["messages"].values())
     gaps = {ch: n for ch, n in meta["lost"].items() if n}

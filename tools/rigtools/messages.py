@@ -75,17 +75,15 @@ class ChannelStats:
 
 
 def read_log(path, channel_regex: str | None = None):
-    """Yields lcm.Event of a log, optionally only channels matching a regex."""
-    import lcm
+    """Yields the events (eventnum, timestamp, channel, data) of a plain or
+    zstd-compressed log (logfile.py; `X.lcmlog` finds `X.lcmlog.zst`, a run
+    folder its log), optionally only channels matching a regex."""
+    from .logfile import iter_events
 
     pattern = re.compile(channel_regex) if channel_regex else None
-    log = lcm.EventLog(str(path), "r")
-    try:
-        for event in log:
-            if pattern is None or pattern.fullmatch(event.channel):
-                yield event
-    finally:
-        log.close()
+    for event in iter_events(path):
+        if pattern is None or pattern.fullmatch(event.channel):
+            yield event
 
 
 def log_stats(path, channel_regex: str | None = None) -> ChannelStats:

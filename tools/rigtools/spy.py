@@ -1,6 +1,7 @@
 """rig spy: a terminal lcm-spy for the rig. Up/Down select a channel, Space
 freezes the view, q quits. `--once S` prints the table after S seconds instead
-(for scripts and logs)."""
+(for scripts and logs). `--log LOG` prints the same table for a recorded
+log (plain or compressed) over its whole length, without opening LCM."""
 from __future__ import annotations
 
 import curses
@@ -13,14 +14,17 @@ import lcm
 from rigcommon.config import lcm_url
 from rigcommon.netns import require_isolated
 
-from .spy_model import SpyModel, format_table, message_fields
+from .messages import read_log
+from .spy_model import ChannelView, SpyModel, format_table, message_fields
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--lcm-url", help="bus (default: LCM_DEFAULT_URL or config/transport.yaml)")
     parser.add_argument("-c", "--channels", default=".*", help="channel regex")
     parser.add_argument("--once", type=float, metavar="S", help="listen S seconds, print the table and exit")
-    parser.add_argument("--json", action="store_true", help="with --once: print JSON rows")
+    parser.add_argument("--json", action="store_true", help="with --once or --log: print JSON rows")
+    parser.add_argument("--log", metavar="LOG", help="statistics of a recorded log (.lcmlog or .lcmlog.zst, "
+                                                     "or a run folder) instead of the live bus")
 
 
 def listen(url: str, channels: str) -> tuple[lcm.LCM, SpyModel]:
@@ -31,7 +35,42 @@ def listen(url: str, channels: str) -> tuple[lcm.LCM, SpyModel]:
     return lc, model
 
 
+def log_rows(path, channels: str = ".*") -> list[dict]:
+    """Per channel over the whole log: count, mean rate, min/max interval,
+    mean bandwidth, sequence gaps, undecodable messages, latest message."""
+    model = SpyModel()
+    first = {}
+    for event in read_log(path, channels):
+        t = event.timestamp / 1e6
+        view = model.channels.get(event.channel)
+        if view is None:
+            first[event.channel], view = (t, [None, None, 0]), model.channels.setdefault(
+                event.channel, ChannelView(event.channel))
+        stats = first[event.channel][1]        # min interval, max interval, bytes
+        if view.last_time is not None:
+            dt = t - view.last_time
+            stats[0] = dt if stats[0] is None else min(stats[0], dt)
+            stats[1] = dt if stats[1] is None else max(stats[1], dt)
+        stats[2] += len(event.data)
+        view.add(event.data, t)
+        view.arrivals.clear()                  # whole-log figures below, not a window
+    rows = []
+    for name in sorted(model.channels):
+        view, (t0, (mn, mx, nbytes)) = model.channels[name], first[name]
+        span = view.last_time - t0
+        rows.append({"channel": name, "type": view.type_name, "count": view.count,
+                     "hz": (view.count - 1) / span if span > 0 else 0.0,
+                     "min_ms": None if mn is None else 1e3 * mn, "max_ms": None if mx is None else 1e3 * mx,
+                     "kbps": nbytes * 8 / 1e3 / span if span > 0 else 0.0, "lost": view.seq.lost,
+                     "undecodable": view.undecodable, "stale": False, "age_s": None})
+    return rows
+
+
 def run(args) -> int:
+    if args.log:
+        rows = log_rows(args.log, args.channels)
+        print(json.dumps(rows, indent=1) if args.json else "\n".join(format_table(rows)))
+        return 0
     url = lcm_url(args.lcm_url)
     if url.startswith("udpm://"):
         require_isolated("rig spy")

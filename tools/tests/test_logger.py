@@ -1,15 +1,19 @@
 """rig log records every message at a high rate, writes its metadata sidecar
-and counts sequence gaps (issue 7 item 4). Inside the private namespace."""
+and counts sequence gaps (issue 7 item 4); compressed by default, plain with
+--raw, and back and forth with rig decompress / rig compress (issue 15).
+Inside the private namespace."""
 import json
 import signal
 import subprocess
 import time
 
 import lcm
+import zstandard
 
 import rig
 from rigcommon.config import REPO_ROOT, lcm_url
-from rigtools.messages import log_stats
+from rigtools.logfile import is_compressed
+from rigtools.messages import log_stats, read_log
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
 
@@ -98,3 +102,79 @@ def test_log_is_readable_by_lcm_logplayer(tmp_path):
         lc.handle_timeout(100)
     proc.wait(timeout=10)
     assert got == list(range(50))
+
+
+def camera_frame(seq):
+    frame = rig.image_t()
+    frame.utime, frame.seq, frame.width, frame.height, frame.row_stride = seq, seq, 320, 240, 960
+    frame.pixel_format, frame.data = rig.image_t.RGB8, bytes(range(256)) * 900
+    frame.size = len(frame.data)
+    return frame.encode()
+
+
+def test_compressed_log_keeps_everything_and_decompresses_to_a_plain_log(tmp_path):
+    log = tmp_path / "burst.lcmlog.zst"
+    proc, lc = start_logger(log)
+    n = 20000
+    for i in range(n):
+        lc.publish("TARGET", target(i))
+    for i in range(60):
+        lc.publish("CAMERA_LEFT" if i % 2 == 0 else "CAMERA_RIGHT", camera_frame(i // 2))
+        time.sleep(1 / 60)
+    time.sleep(0.5)
+    err = stop_logger(proc)
+    assert is_compressed(log) and "sequence gaps: none" in err
+    stats = log_stats(log)                              # read straight from the compressed file
+    assert stats.channels["TARGET"].count == n and stats.channels["TARGET"].lost == 0
+    assert stats.channels["CAMERA_LEFT"].count == 30 and stats.channels["CAMERA_RIGHT"].count == 30
+    meta = json.loads((tmp_path / "burst.lcmlog.json").read_text())
+    assert meta["compression"].startswith("zstd") and meta["messages"]["TARGET"] == n
+    assert meta["bytes"] == log.stat().st_size < 0.2 * (n * 60 + 60 * 230_000)
+    # `rig decompress`: the plain log, byte for byte what zstd itself decompresses, read by liblcm
+    plain = tmp_path / "burst.lcmlog"
+    out = subprocess.run([RIG, "decompress", str(log)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    with open(log, "rb") as f:
+        assert plain.read_bytes() == zstandard.ZstdDecompressor().stream_reader(f).read()
+    events = list(lcm.EventLog(str(plain), "r"))
+    seqs = [rig.target_t.decode(e.data).seq for e in events if e.channel == "TARGET"]
+    assert seqs == list(range(n)) and sum(e.channel.startswith("CAMERA") for e in events) == 60
+    assert [e.timestamp for e in events] == [e.timestamp for e in read_log(log)]
+    # and back: `rig compress` gives a log that reads the same
+    again = tmp_path / "again.lcmlog.zst"
+    assert subprocess.run([RIG, "compress", str(plain), "-o", str(again)]).returncode == 0
+    assert [(e.channel, e.data) for e in read_log(again)] == [(e.channel, e.data) for e in events]
+
+
+def test_raw_flag_keeps_a_plain_log(tmp_path):
+    proc = subprocess.Popen([RIG, "log", "--raw", "-o", str(tmp_path / "x.lcmlog.zst")], stderr=subprocess.PIPE,
+                            text=True)
+    assert proc.wait(timeout=30) == 2 and "--raw" in proc.stderr.read()
+    log = tmp_path / "raw.lcmlog"
+    proc, lc = start_logger(log, "--raw")
+    for i in range(20):
+        lc.publish("TARGET", target(i))
+    time.sleep(0.3)
+    stop_logger(proc)
+    assert not is_compressed(log)
+    assert [rig.target_t.decode(e.data).seq for e in lcm.EventLog(str(log), "r") if e.channel == "TARGET"] \
+        == list(range(20))
+
+
+def test_killed_logger_leaves_a_readable_compressed_log(tmp_path):
+    """SIGKILL of rig_logger itself: the zstd stream is flushed every second, so
+    what came before the last flush is readable; nothing after it is garbage."""
+    log = tmp_path / "killed.lcmlog.zst"
+    binary = REPO_ROOT / "build" / "tools" / "logger" / "rig_logger"
+    proc = subprocess.Popen([str(binary), "--lcm-url", lcm_url(), "--output", str(log), "--zstd", "3"],
+                            stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    lc = lcm.LCM(lcm_url())
+    for i in range(100):
+        lc.publish("TARGET", target(i))
+    lc.publish("CAMERA_LEFT", camera_frame(0))
+    time.sleep(2.5)                                     # past the once-a-second flush
+    proc.kill()
+    proc.wait()
+    got = [e.channel for e in read_log(log)]
+    assert got == ["TARGET"] * 100 + ["CAMERA_LEFT"]
