@@ -22,6 +22,7 @@ SUBCOMMANDS = {
     "decompress": ("rigtools.convert", "the plain LCM log of a compressed .lcmlog.zst (for lcm-logplayer)"),
     "compress": ("rigtools.convert", "zstd-compress a plain LCM log into .lcmlog.zst (lossless)"),
     "export": ("rigtools.export_mcap", "export a run folder or log to MCAP (Foxglove, PlotJuggler)"),
+    "clean": ("rigtools.clean", "delete old run folders, keeping the newest N"),
     "spy": ("rigtools.spy", "terminal monitor: rate, jitter, bandwidth, gaps and fields of every channel"),
     "replay": ("rigtools.replay", "publish a log (speed, channels, offsets, loop), or process-replay one process"),
     "reproduce": ("rigtools.reproduce", "both papers' experiments from a clean state; writes reproduction/REPORT.md"),

@@ -4,9 +4,13 @@ Trains the minimum-norm and the weighted KSOM, runs seed 1's three tasks with
 ksom (both weightings, with and without feed-forward), ibvs-global and
 ibvs-local, seed 2's two square waves with pd-rbf and pd, runs ksom_analyze,
 and writes reproduction/REPORT.md: every figure regenerated, and the
-paper-vs-rig table with each goal shown as met or missed."""
+paper-vs-rig table with each goal shown as met or missed, and the same as the
+self-contained REPORT.html. Only the newest run folder of each experiment is
+kept under build/reproduction-runs/, with its logs compressed (the LCM log as
+the logger wrote it, .lcmlog.zst; can.log gzipped, which python-can reads)."""
 from __future__ import annotations
 
+import gzip
 import json
 import shutil
 import subprocess
@@ -71,6 +75,24 @@ def train(weighting: str, reuse: bool) -> tuple[Path, float]:
     return path, time.monotonic() - t0
 
 
+def keep_compressed(label_runs: Path) -> None:
+    """The newest run folder of an experiment only, with compressed logs only."""
+    from .clean import prune
+    from .logfile import compress
+    prune(label_runs, keep=1)
+    for run_dir in label_runs.iterdir():
+        if not run_dir.is_dir() or run_dir.is_symlink():
+            continue
+        for plain in run_dir.glob("*.lcmlog"):      # a log recorded --raw, or by an older rig
+            compress(plain, plain.with_name(plain.name + ".zst"))
+            plain.unlink()
+        can_log = run_dir / "can.log"
+        if can_log.exists():
+            with open(can_log, "rb") as src, gzip.open(str(can_log) + ".gz", "wb") as dst:
+                shutil.copyfileobj(src, dst)
+            can_log.unlink()
+
+
 def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path, attempts: int = 2) -> dict:
     """One `rig run`; a failed run (e.g. a bridge FAULT on a loaded machine) is
     retried once, and the report says so."""
@@ -86,8 +108,9 @@ def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path, att
         folder.mkdir(parents=True)
         (folder / "output.txt").write_text(proc.stdout)
         run_dir = (runs / e.label / "latest").resolve()
+        keep_compressed(runs / e.label)
         entry.update(seconds=time.monotonic() - t0, exit=proc.returncode, attempts=attempt,
-                     log=str(run_dir / "rig.lcmlog"))
+                     log=str(run_dir / "rig.lcmlog.zst"))
         if proc.returncode == 0:
             break
         reason = next((line for line in reversed(proc.stdout.splitlines()) if line.startswith("rig: ")

@@ -1,4 +1,5 @@
-"""reproduction/REPORT.md: the paper-vs-rig tables and every figure, from the
+"""reproduction/REPORT.md and REPORT.html (the same page, self-contained with
+its figures embedded): the paper-vs-rig tables and every figure, from the
 runs `rig reproduce` just made (nothing is carried over from earlier runs)."""
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import numpy as np  # noqa: E402
 
 from rigcommon.config import REPO_ROOT  # noqa: E402
 
+from .html_report import write_html  # noqa: E402
 from .report import ksom_figures, save  # noqa: E402
 from .run_log import load_run  # noqa: E402
 
@@ -218,4 +220,5 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
             md += [f"### {e['label']}", ""] + [f"![{p.stem}]({p.relative_to(out)})" for p in pngs] + [""]
     path = out / "REPORT.md"
     path.write_text("\n".join(md))
+    write_html(path, out / "REPORT.html", "Reproduction of both papers")
     return path

@@ -1,3 +1,4 @@
+import subprocess
 import sys
 from pathlib import Path
 
@@ -10,11 +11,13 @@ sys.path.insert(0, str(REPO_ROOT / "tests"))   # tests/rig_processes.py
 
 @pytest.fixture(scope="session")
 def recorded_run(tmp_path_factory):
-    """A real, short recording of the whole rig (issue 15 tests): the launcher's
-    own process specs — rig log (compressed), sim_arm, arm_bridge, vision_proc,
-    the controller (ibvs-global) — with a scored target for 4 s, so that the
-    log holds every channel: cameras, truth, joint status and CAN frames,
-    features, commands, controller and process status, target."""
+    """A real, short run folder of the whole rig (issue 15 tests): the
+    launcher's own process specs — rig log (compressed), sim_arm, arm_bridge,
+    vision_proc, the controller (ibvs-global) — and `rig scenario` running
+    the positioning task against them into results.json, so that the log
+    holds every channel (cameras, truth, joint status and CAN frames,
+    features, commands, controller and process status, target) and the
+    folder real results."""
     from rig_processes import Bus, started, wait_accepting
 
     run_dir = tmp_path_factory.mktemp("runs") / "20261216-000000"
@@ -23,7 +26,8 @@ def recorded_run(tmp_path_factory):
     names = ["logger", "sim_arm", "arm_bridge", "vision_proc", "controller"]
     with started(names, "powercube7", run_dir, bus, law="ibvs-global"):
         wait_accepting(bus)
-        for k in range(4):
-            bus.publish_target([0.05 * (k % 2), 0.65, 0.2], task="positioning", phase="scored")
-            bus.spin(1.0)
+        scenario = subprocess.run([str(REPO_ROOT / ".venv" / "bin" / "rig"), "scenario", "--rig", "powercube7",
+                                   "--law", "ibvs-global", "--task", "positioning", "--json",
+                                   str(run_dir / "results.json")], capture_output=True, text=True, timeout=300)
+        assert scenario.returncode == 0, scenario.stdout[-2000:] + scenario.stderr[-2000:]
     return run_dir

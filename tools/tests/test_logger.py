@@ -23,7 +23,7 @@ def start_logger(path, *extra):
     lc = lcm.LCM(lcm_url())
     seen = []
     sub = lc.subscribe("PROCESS_STATUS", lambda ch, data: seen.append(rig.process_status_t.decode(data).name))
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 30        # a loaded 2-core machine starts Python slowly
     while "logger" not in seen and time.monotonic() < deadline:   # ready: it publishes its heartbeat
         lc.handle_timeout(100)
     lc.unsubscribe(sub)
