@@ -29,6 +29,7 @@ import numpy as np
 import rig
 from rigcommon.config import REPO_ROOT, load_rig
 from rigcommon.netns import require_isolated
+from rigtools.logfile import resolve_log
 from rigtools.messages import read_log
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
@@ -38,7 +39,7 @@ def run_rig(runs: Path, *args: str) -> Path:
     proc = subprocess.run([RIG, "run", "--runs-dir", str(runs), "--no-report", *args], capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(f"rig run {' '.join(args)} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
-    return next((runs / "latest").glob("*.lcmlog"))
+    return resolve_log(runs / "latest")
 
 
 def pct(values, q) -> float:

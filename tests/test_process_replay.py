@@ -47,3 +47,14 @@ def test_a_different_controller_is_a_mismatch(log):
     out = replay("--process", "controller", "--law", "ibvs-global", log)
     assert out.returncode == 1 and "MISMATCH" in out.stdout
     assert "ARM_COMMAND" in out.stdout
+
+
+def test_replay_of_a_compressed_log_matches(log, tmp_path):
+    """Run logs are zstd-compressed (issue 15): process replay reads them as they are."""
+    packed = tmp_path / "fixture.lcmlog.zst"
+    assert subprocess.run([RIG, "compress", str(log), "-o", str(packed)], capture_output=True).returncode == 0
+    assert packed.stat().st_size < log.stat().st_size / 5
+    out = replay("--process", "vision_proc", packed)
+    assert out.returncode == 0 and "outputs match the log" in out.stdout, out.stdout + out.stderr
+    out = replay("--process", "controller", "--model", ensure_model("powercube7"), packed)
+    assert out.returncode == 0 and "outputs match the log" in out.stdout, out.stdout + out.stderr

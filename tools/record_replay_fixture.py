@@ -18,6 +18,7 @@ import lcm
 
 import rig
 from rigcommon.config import REPO_ROOT, config_hash
+from rigtools.messages import read_log
 
 OUT = REPO_ROOT / "tests" / "fixtures" / "replay_powercube7.lcmlog.gz"
 CHANNELS = {"CAMERA_LEFT", "CAMERA_RIGHT", "VISION_FEATURES", "ARM_STATUS", "TARGET", "ARM_COMMAND",
@@ -31,14 +32,14 @@ def main() -> int:
                               "--task", "positioning", "--runs-dir", tmp, "--no-report"])
         if run.returncode != 0:
             return run.returncode
-        log = Path(tmp) / "latest" / "rig.lcmlog"
+        log = Path(tmp) / "latest"                 # read_log finds the run's (compressed) log
         start = None
         events = []
-        for e in lcm.EventLog(str(log), "r"):
+        for e in read_log(log):
             if e.channel == "PROCESS_STATUS" and rig.process_status_t.decode(e.data).name == "vision_proc":
                 start = e.timestamp - 200_000     # from just before vision_proc started
                 break
-        for e in lcm.EventLog(str(log), "r"):
+        for e in read_log(log):
             if start <= e.timestamp <= start + WINDOW_S * 1e6 and e.channel in CHANNELS:
                 events.append((e.timestamp, e.channel, bytes(e.data)))
         cut = Path(tmp) / "cut.lcmlog"

@@ -77,6 +77,14 @@ def test_replays_every_event_in_order(recorded):
     assert listen.got == {"TARGET": list(range(20)), "ARM_COMMAND": list(range(20))}
 
 
+def test_replays_a_compressed_log(recorded):
+    packed = recorded.with_name("run.lcmlog.zst")
+    assert subprocess.run([RIG, "compress", str(recorded), "-o", str(packed)], capture_output=True).returncode == 0
+    listen = Listener()
+    assert listen.run_while(replay(packed, "-s", "4", "-c", "TARG.*", "--start", "0.5", "--end", "1.0")) == 0
+    assert listen.got == {"TARGET": [5, 6, 7, 8, 9, 10], "ARM_COMMAND": []}
+
+
 def test_channel_regex_and_offsets(recorded):
     listen = Listener()
     assert listen.run_while(replay(recorded, "-s", "4", "-c", "TARG.*", "--start", "0.5", "--end", "1.0")) == 0

@@ -86,3 +86,23 @@ def test_terminal_view_shows_fields_and_freezes(tmp_path):
         time.sleep(0.5)
         subprocess.run(["tmux", "kill-session", "-t", session], capture_output=True)
         thread.join()
+
+
+def test_log_statistics_of_a_compressed_log(tmp_path):
+    """`rig spy --log` (issue 15): the table for a recorded log, plain or compressed, no bus needed."""
+    plain = tmp_path / "run.lcmlog"
+    log = lcm.EventLog(str(plain), "w", overwrite=True)
+    for i in [0, 1, 2, 5, 6, 7, 8, 9, 10, 11]:               # seq 3 and 4 lost
+        log.write_event(1_000_000 + 100_000 * i, "TARGET", target(i))
+    log.close()
+    packed = tmp_path / "run.lcmlog.zst"
+    assert subprocess.run([RIG, "compress", str(plain), "-o", str(packed)], capture_output=True).returncode == 0
+    rows = {}
+    for path in (plain, packed):
+        out = subprocess.run([RIG, "spy", "--log", str(path), "--json"], capture_output=True, text=True)
+        assert out.returncode == 0, out.stderr
+        (rows[path.name],) = json.loads(out.stdout)
+    assert rows["run.lcmlog"] == rows["run.lcmlog.zst"]
+    r = rows["run.lcmlog.zst"]
+    assert r["channel"] == "TARGET" and r["count"] == 10 and r["lost"] == 2 and r["type"] == "target_t"
+    assert r["hz"] == pytest.approx(9 / 1.1) and r["min_ms"] == pytest.approx(100) and r["max_ms"] == pytest.approx(300)
