@@ -5,7 +5,10 @@ Run inside the private namespace: tools/isolate .venv/bin/python bench/bench_log
 Two sweeps, each step a fresh logger and a paced publisher in this process:
 small messages (target_t, ~100 B) at rising rates, and 320x240 RGB camera
 frames (230 kB) at rising rates. A step is lossless when the log holds every
-message sent; the result is the highest lossless step of each sweep.
+message sent; the result is the highest lossless step of each sweep. Both
+sweeps run twice: into a plain log (`rig log --raw`) and into the
+zstd-compressed log `rig log` writes by default (`*.lcmlog.zst`).
+`--only plain|zstd` runs one of the two.
 """
 from __future__ import annotations
 
@@ -46,8 +49,8 @@ def publish_paced(lc, channel: str, messages: list[bytes], rate: float) -> float
     return len(messages) / (time.perf_counter() - t0)
 
 
-def step(tmp: Path, channel: str, make, rate: float, seconds: float) -> dict:
-    log = tmp / f"{channel}-{rate:g}.lcmlog"
+def step(tmp: Path, channel: str, make, rate: float, seconds: float, suffix: str = ".lcmlog") -> dict:
+    log = tmp / f"{channel}-{rate:g}{suffix}"
     proc, lc = start_logger(log)
     n = max(1, int(rate * seconds))
     messages = [make(i) for i in range(n)]
@@ -57,34 +60,47 @@ def step(tmp: Path, channel: str, make, rate: float, seconds: float) -> dict:
     kept = log_stats(log).channels.get(channel)
     kept_n = kept.count if kept else 0
     size = len(messages[0])
-    return {"rate": rate, "achieved": achieved, "sent": n, "kept": kept_n, "mb_s": achieved * size / 1e6}
+    ratio = n * size / log.stat().st_size
+    log.unlink()
+    return {"rate": rate, "achieved": achieved, "sent": n, "kept": kept_n, "mb_s": achieved * size / 1e6,
+            "ratio": ratio}
 
 
-def sweep(tmp: Path, channel: str, make, rates, seconds: float) -> dict:
+def sweep(tmp: Path, channel: str, make, rates, seconds: float, suffix: str = ".lcmlog") -> dict:
     best = None
     for rate in rates:
-        r = step(tmp, channel, make, rate, seconds)
-        print(f"  {channel}: asked {rate:g}/s, achieved {r['achieved']:.0f}/s, kept {r['kept']} of {r['sent']} "
-              f"({r['mb_s']:.1f} MB/s)", flush=True)
+        r = step(tmp, channel, make, rate, seconds, suffix)
+        print(f"  {channel}{suffix}: asked {rate:g}/s, achieved {r['achieved']:.0f}/s, kept {r['kept']} of "
+              f"{r['sent']} ({r['mb_s']:.1f} MB/s, file {r['ratio']:.1f}x smaller than the payloads)", flush=True)
         if r["kept"] == r["sent"]:
             best = r
         if r["achieved"] < 0.9 * rate:      # the publisher, not the logger, is the limit from here on
             break
-    return best or {"achieved": 0.0, "mb_s": 0.0}
+    return best or {"achieved": 0.0, "mb_s": 0.0, "ratio": float("nan")}
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=2.0, help="length of each step")
+    ap.add_argument("--only", choices=["plain", "zstd"], help="one kind of log only")
+    ap.add_argument("--sweep", choices=["small", "frames"], help="one sweep only")
     args = ap.parse_args()
     require_isolated("bench_logger")
+    result = {}
     with tempfile.TemporaryDirectory() as d:
-        small = sweep(Path(d), "TARGET", target, SMALL_RATES, args.seconds)
-        frames = sweep(Path(d), "CAMERA", frame, FRAME_RATES, args.seconds)
-    print(f"highest lossless: {small['achieved']:.0f} small msg/s; {frames['achieved']:.0f} frames/s "
-          f"= {frames['mb_s']:.1f} MB/s")
-    print("RESULT " + json.dumps({"small_msgs_per_s": small["achieved"], "frames_per_s": frames["achieved"],
-                                  "frames_mb_s": frames["mb_s"]}))
+        for kind, suffix, prefix in (("plain", ".lcmlog", ""), ("zstd", ".lcmlog.zst", "zstd_")):
+            if args.only and args.only != kind:
+                continue
+            none = {"achieved": float("nan"), "mb_s": float("nan"), "ratio": float("nan")}
+            small = none if args.sweep == "frames" else sweep(Path(d), "TARGET", target, SMALL_RATES, args.seconds, suffix)
+            frames = none if args.sweep == "small" else sweep(Path(d), "CAMERA", frame, FRAME_RATES, args.seconds, suffix)
+            print(f"{kind}: highest lossless: {small['achieved']:.0f} small msg/s; {frames['achieved']:.0f} "
+                  f"frames/s = {frames['mb_s']:.1f} MB/s")
+            result.update({f"{prefix}small_msgs_per_s": small["achieved"], f"{prefix}frames_per_s": frames["achieved"],
+                           f"{prefix}frames_mb_s": frames["mb_s"]})
+            if kind == "zstd":
+                result["zstd_small_ratio"], result["zstd_frames_ratio"] = small["ratio"], frames["ratio"]
+    print("RESULT " + json.dumps(result))
     return 0
 
 

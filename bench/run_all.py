@@ -125,7 +125,22 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
             Figure("frames_per_s", "320×240 RGB frames kept with zero loss (≥: the publisher's limit)", "frames/s",
                    (">=", 60),
                    "the logger's disk writes (the rig needs 60 frames/s: two cameras at 30 Hz)"),
-            Figure("frames_mb_s", "the same in MB/s", "MB/s")]),
+            Figure("frames_mb_s", "the same in MB/s", "MB/s"),
+            Figure("zstd_small_msgs_per_s", "compressed log (default): small messages kept with zero loss", "msg/s",
+                   (">=", 80000), "one Python publisher's rate (the logger's queue takes everything it gets)"),
+            Figure("zstd_frames_per_s", "compressed log (default): 320×240 RGB frames kept with zero loss", "frames/s",
+                   (">=", 1920), "zstd on the logger's writer thread (level 3, one worker)"),
+            Figure("zstd_frames_mb_s", "the same in MB/s", "MB/s"),
+            Figure("zstd_frames_ratio", "compression ratio of the bench's frames (a repeating pattern: an upper "
+                   "bound; a real run's log: see the run folder benchmark)", "×")]),
+        Bench("run folder of the default make run (powercube7 ksom, three tasks)", [PY, "bench/bench_run_folder.py"], [
+            Figure("folder_mb", "run folder size", "MB", ("<=", 30), "can.log, the bridge's plain-text CAN log"),
+            Figure("log_mb", "rig.lcmlog.zst", "MB"),
+            Figure("plain_log_mb", "the same log uncompressed", "MB"),
+            Figure("ratio", "compression ratio of the run's log", "×"),
+            Figure("can_log_mb", "can.log (arm_bridge --can-log, plain text)", "MB"),
+            Figure("export_s", "rig export --mcap of the run", "s"),
+            Figure("mcap_mb", "the MCAP file", "MB")]),
     ]
 
 

@@ -14,10 +14,15 @@
 //   rig_logger --lcm-url URL --channels REGEX --output FILE [--zstd LEVEL [--zstd-workers N]]
 #include <lcm/lcm-cpp.hpp>
 #include <poll.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
 #include <zstd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <fstream>
 #include <condition_variable>
 #include <csignal>
 #include <cstdio>
@@ -81,6 +86,7 @@ class ZstdSink : public Sink {
   ZstdSink(const std::string& path, int level, int workers)
       : file_(std::fopen(path.c_str(), "wb")), cctx_(ZSTD_createCCtx()), out_(ZSTD_CStreamOutSize()) {
     if (!file_) throw std::runtime_error(std::strerror(errno));
+    stage_.reserve(kStage + kDirect);
     check(ZSTD_CCtx_setParameter(cctx_, ZSTD_c_compressionLevel, level));
     check(ZSTD_CCtx_setParameter(cctx_, ZSTD_c_checksumFlag, 1));
     if (workers > 0) check(ZSTD_CCtx_setParameter(cctx_, ZSTD_c_nbWorkers, workers));
@@ -98,15 +104,26 @@ class ZstdSink : public Sink {
     put64(head + 12, static_cast<uint64_t>(e.utime));
     put32(head + 20, static_cast<uint32_t>(e.channel.size()));
     put32(head + 24, static_cast<uint32_t>(e.data.size()));
-    feed(head, sizeof head, ZSTD_e_continue);
-    feed(e.channel.data(), e.channel.size(), ZSTD_e_continue);
-    feed(e.data.data(), e.data.size(), ZSTD_e_continue);
+    // Small events are gathered into one buffer handed to zstd per 1 MB (a
+    // call per field of a 100-byte message would cost more than compressing
+    // it); a camera frame's data goes to zstd as it is, uncopied.
+    stage_.append(reinterpret_cast<const char*>(head), sizeof head);
+    stage_.append(e.channel);
+    if (e.data.size() < kDirect) {
+      stage_.append(e.data);
+      if (stage_.size() >= kStage) feed_stage();
+    } else {
+      feed_stage();
+      feed(e.data.data(), e.data.size(), ZSTD_e_continue);
+    }
   }
   void flush() override {
+    feed_stage();
     feed(nullptr, 0, ZSTD_e_flush);
     std::fflush(file_);
   }
   void close() override {
+    feed_stage();
     feed(nullptr, 0, ZSTD_e_end);
     std::fflush(file_);
   }
@@ -134,25 +151,40 @@ class ZstdSink : public Sink {
     }
   }
 
+  void feed_stage() {
+    if (stage_.empty()) return;
+    feed(stage_.data(), stage_.size(), ZSTD_e_continue);
+    stage_.clear();
+  }
+
+  static constexpr size_t kStage = 1 << 20, kDirect = 64 << 10;
   std::FILE* file_;
   ZSTD_CCtx* cctx_;
   std::vector<char> out_;
+  std::string stage_;
 };
 
 class Writer {
  public:
   explicit Writer(std::unique_ptr<Sink> sink) : sink_(std::move(sink)) {}
 
+  // The receive thread only appends: no wake-up per message (at 80k msg/s a
+  // futex wake and a context switch each would cost the receive thread more
+  // than the message); the writer takes what has come every 10 ms.
   void push(Event e) {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      queue_.push_back(std::move(e));
-    }
-    cv_.notify_one();
+    std::lock_guard<std::mutex> lock(mutex_);
+    queue_.push_back(std::move(e));
   }
 
   // A write error (disk full) stops the logger: it must not go on pretending to record.
+  // The writer (and the zstd workers it starts, which inherit its nice value)
+  // runs 5 nice levels below the receive thread: on a busy machine receiving
+  // comes first and the queue, not the socket, absorbs a compression backlog.
   void run() {
+    const int tid = static_cast<int>(syscall(SYS_gettid));
+    errno = 0;
+    const int nice_now = getpriority(PRIO_PROCESS, 0);
+    if (errno == 0) setpriority(PRIO_PROCESS, tid, std::min(19, nice_now + 5));
     try {
       drain();
     } catch (const std::exception& exc) {
@@ -184,7 +216,7 @@ class Writer {
     std::deque<Event> batch;
     std::unique_lock<std::mutex> lock(mutex_);
     for (;;) {
-      cv_.wait_for(lock, std::chrono::milliseconds(200), [&] { return !queue_.empty() || done_; });
+      if (queue_.empty() && !done_) cv_.wait_for(lock, std::chrono::milliseconds(10));
       batch.swap(queue_);
       const bool done = done_;
       lock.unlock();
@@ -214,6 +246,23 @@ class Writer {
   bool done_ = false;
   std::atomic<long long> written_{0};
 };
+
+// The largest socket receive buffer the kernel grants (net.core.rmem_max): the
+// logger asks for it whatever the URL asks for the rig's processes, so that
+// a burst waits in the kernel while the receive thread is descheduled.
+std::string with_max_recv_buffer(const std::string& url) {
+  if (url.rfind("udpm://", 0) != 0) return url;
+  long long rmem_max = 0;
+  std::ifstream("/proc/sys/net/core/rmem_max") >> rmem_max;
+  const std::string key = "recv_buf_size=";
+  const size_t at = url.find(key);
+  long long asked = at == std::string::npos ? 0 : std::atoll(url.c_str() + at + key.size());
+  if (rmem_max <= asked) return url;
+  if (at == std::string::npos)
+    return url + (url.find('?') == std::string::npos ? "?" : "&") + key + std::to_string(rmem_max);
+  const size_t end = url.find('&', at);
+  return url.substr(0, at) + key + std::to_string(rmem_max) + (end == std::string::npos ? "" : url.substr(end));
+}
 
 }  // namespace
 
@@ -247,6 +296,7 @@ int main(int argc, char** argv) {
   }
   url = rig::lcm_url(url);
   if (url.rfind("udpm://", 0) == 0) rig::require_isolated("rig_logger");
+  url = with_max_recv_buffer(url);
   lcm::LCM lc(url);
   if (!lc.good()) {
     std::fprintf(stderr, "rig_logger: cannot open LCM at %s\n", url.c_str());
