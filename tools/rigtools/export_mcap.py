@@ -81,6 +81,13 @@ def plain(value):
     if isinstance(value, (bytes, bytearray)):
         return list(value)
     if isinstance(value, (list, tuple)):
+        if not value:
+            return []
+        first = value[0]
+        if isinstance(first, float):
+            return [v if math.isfinite(v) else None for v in value]
+        if isinstance(first, (int, str)):          # ints, booleans, strings: as they are
+            return list(value)
         return [plain(v) for v in value]
     return value
 
@@ -98,10 +105,13 @@ def stamp(utime: int) -> dict:
     return {"sec": utime // 1_000_000, "nsec": (utime % 1_000_000) * 1000}
 
 
-def raw_image(msg, frame_id: str) -> dict:
+def raw_image(msg, frame_id: str) -> bytes:
+    """foxglove.RawImage as JSON text, written directly: json.dumps would scan
+    the 300 kB base64 string for characters to escape, and base64 has none."""
     encoding, _ = ENCODINGS.get(msg.pixel_format, ("8UC1", 1))
-    return {"timestamp": stamp(msg.utime), "frame_id": frame_id, "width": msg.width, "height": msg.height,
-            "encoding": encoding, "step": msg.row_stride, "data": base64.b64encode(msg.data).decode("ascii")}
+    head = json.dumps({"timestamp": stamp(msg.utime), "frame_id": frame_id, "width": msg.width,
+                       "height": msg.height, "encoding": encoding, "step": msg.row_stride})
+    return b"".join((head[:-1].encode(), b', "data": "', base64.b64encode(msg.data), b'"}'))
 
 
 def annotations(msg, cam: int) -> dict:
@@ -168,13 +178,13 @@ class Exporter:
             return
         seq = getattr(msg, "seq", 0)
         if isinstance(msg, rig.image_t):
-            body = raw_image(msg, self.cameras.get(event.channel, event.channel))
+            data = raw_image(msg, self.cameras.get(event.channel, event.channel))
             cid = self.channel(event.channel, "foxglove.RawImage")
         else:
             cls = type(msg)
-            body = lcm_json(msg)
+            data = json.dumps(lcm_json(msg), allow_nan=False).encode()
             cid = self.channel(event.channel, f"rig.{cls.__name__}", lcm_schema(cls))
-        self.write(cid, event.channel, event.timestamp, msg.utime, json.dumps(body, allow_nan=False).encode(), seq)
+        self.write(cid, event.channel, event.timestamp, msg.utime, data, seq)
         if isinstance(msg, rig.vision_features_t):
             for cam, cam_channel in enumerate(list(self.cameras)[:msg.n_cameras]):
                 topic = f"{cam_channel}/annotations"

@@ -79,6 +79,8 @@ def keep_compressed(label_runs: Path) -> None:
     """The newest run folder of an experiment only, with compressed logs only."""
     from .clean import prune
     from .logfile import compress
+    if not label_runs.is_dir():
+        return
     prune(label_runs, keep=1)
     for run_dir in label_runs.iterdir():
         if not run_dir.is_dir() or run_dir.is_symlink():

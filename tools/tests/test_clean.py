@@ -42,3 +42,30 @@ def test_keep_zero_and_bad_values(tmp_path):
     assert subprocess.run([RIG, "clean", "--keep", "-1", "--runs-dir", str(runs)], capture_output=True).returncode == 2
     assert subprocess.run([RIG, "clean", "--keep", "0", "--runs-dir", str(runs)], capture_output=True).returncode == 0
     assert sorted(p.name for p in runs.iterdir()) == ["index.html"]
+
+
+def test_reproduce_keeps_the_newest_run_with_compressed_logs_only(tmp_path):
+    import gzip
+
+    import lcm
+
+    from rigtools.logfile import is_compressed
+    from rigtools.messages import read_log
+    from rigtools.reproduce import keep_compressed
+
+    label = tmp_path / "ksom-min-norm"
+    make_runs(label, ["20261201-100000", "20261202-100000"])
+    newest = label / "20261202-100000"
+    (label / "latest").symlink_to(newest.name)
+    log = lcm.EventLog(str(newest / "rig-control.lcmlog"), "w", overwrite=True)   # e.g. a --raw log
+    for i in range(5):
+        log.write_event(1000 + i, "TARGET", bytes([i]) * 40)
+    log.close()
+    (newest / "can.log").write_text("(0.0) vcan0 123#00\n" * 100)
+    keep_compressed(label)
+    assert sorted(p.name for p in label.iterdir()) == ["20261202-100000", "latest"]
+    assert sorted(p.name for p in newest.iterdir()) == ["can.log.gz", "rig-control.lcmlog.zst", "rig.lcmlog.zst"]
+    packed = newest / "rig-control.lcmlog.zst"
+    assert is_compressed(packed) and [e.data for e in read_log(packed)] == [bytes([i]) * 40 for i in range(5)]
+    assert gzip.open(newest / "can.log.gz", "rt").read() == "(0.0) vcan0 123#00\n" * 100
+    keep_compressed(tmp_path / "never-ran")          # a run that made no folder
