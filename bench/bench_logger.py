@@ -72,11 +72,11 @@ def sweep(tmp: Path, channel: str, make, rates, seconds: float, suffix: str = ".
         r = step(tmp, channel, make, rate, seconds, suffix)
         print(f"  {channel}{suffix}: asked {rate:g}/s, achieved {r['achieved']:.0f}/s, kept {r['kept']} of "
               f"{r['sent']} ({r['mb_s']:.1f} MB/s, file {r['ratio']:.1f}x smaller than the payloads)", flush=True)
-        if r["kept"] == r["sent"]:
+        if r["kept"] == r["sent"] and r["achieved"] >= 0.95 * rate:   # a step counts at the rate it was asked
             best = r
         if r["achieved"] < 0.9 * rate:      # the publisher, not the logger, is the limit from here on
             break
-    return best or {"achieved": 0.0, "mb_s": 0.0, "ratio": float("nan")}
+    return best or {"rate": 0.0, "achieved": 0.0, "mb_s": 0.0, "ratio": float("nan")}
 
 
 def main() -> int:
@@ -91,13 +91,14 @@ def main() -> int:
         for kind, suffix, prefix in (("plain", ".lcmlog", ""), ("zstd", ".lcmlog.zst", "zstd_")):
             if args.only and args.only != kind:
                 continue
-            none = {"achieved": float("nan"), "mb_s": float("nan"), "ratio": float("nan")}
+            none = {"rate": float("nan"), "achieved": float("nan"), "mb_s": float("nan"), "ratio": float("nan")}
             small = none if args.sweep == "frames" else sweep(Path(d), "TARGET", target, SMALL_RATES, args.seconds, suffix)
             frames = none if args.sweep == "small" else sweep(Path(d), "CAMERA", frame, FRAME_RATES, args.seconds, suffix)
             print(f"{kind}: highest lossless: {small['achieved']:.0f} small msg/s; {frames['achieved']:.0f} "
                   f"frames/s = {frames['mb_s']:.1f} MB/s")
             result.update({f"{prefix}small_msgs_per_s": small["achieved"], f"{prefix}frames_per_s": frames["achieved"],
-                           f"{prefix}frames_mb_s": frames["mb_s"]})
+                           f"{prefix}frames_mb_s": frames["mb_s"], f"{prefix}small_step": small["rate"],
+                           f"{prefix}frames_step": frames["rate"]})
             if kind == "zstd":
                 result["zstd_small_ratio"], result["zstd_frames_ratio"] = small["ratio"], frames["ratio"]
     print("RESULT " + json.dumps(result))

@@ -126,10 +126,16 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
                    (">=", 60),
                    "the logger's disk writes (the rig needs 60 frames/s: two cameras at 30 Hz)"),
             Figure("frames_mb_s", "the same in MB/s", "MB/s"),
-            Figure("zstd_small_msgs_per_s", "compressed log (default): small messages kept with zero loss", "msg/s",
-                   (">=", 80000), "one Python publisher's rate (the logger's queue takes everything it gets)"),
-            Figure("zstd_frames_per_s", "compressed log (default): 320×240 RGB frames kept with zero loss", "frames/s",
-                   (">=", 1920), "zstd on the logger's writer thread (level 3, one worker)"),
+            Figure("zstd_small_step", "compressed log (default): highest step of small messages kept with zero "
+                   "loss (asked rate)", "msg/s", (">=", 80000),
+                   "the logger's receive thread descheduled longer than its socket buffer lasts (other load on "
+                   "the 2 cores: the plain log loses in the same runs)"),
+            Figure("zstd_small_msgs_per_s", "the same, rate the publisher achieved", "msg/s"),
+            Figure("zstd_frames_step", "compressed log (default): highest step of 320×240 RGB frames kept with "
+                   "zero loss (asked rate)", "frames/s", (">=", 1920),
+                   "the logger's receive thread descheduled longer than its socket buffer lasts (other load on "
+                   "the 2 cores: the plain log loses in the same runs)"),
+            Figure("zstd_frames_per_s", "the same, rate the publisher achieved", "frames/s"),
             Figure("zstd_frames_mb_s", "the same in MB/s", "MB/s"),
             Figure("zstd_frames_ratio", "compression ratio of the bench's frames (a repeating pattern: an upper "
                    "bound; a real run's log: see the run folder benchmark)", "×")]),

@@ -89,7 +89,9 @@ class ZstdSink : public Sink {
     stage_.reserve(kStage + kDirect);
     check(ZSTD_CCtx_setParameter(cctx_, ZSTD_c_compressionLevel, level));
     check(ZSTD_CCtx_setParameter(cctx_, ZSTD_c_checksumFlag, 1));
-    if (workers > 0) check(ZSTD_CCtx_setParameter(cctx_, ZSTD_c_nbWorkers, workers));
+    // A libzstd built without threads refuses workers: then it compresses on the writer thread.
+    if (workers > 0 && ZSTD_isError(ZSTD_CCtx_setParameter(cctx_, ZSTD_c_nbWorkers, workers)))
+      std::fprintf(stderr, "rig_logger: libzstd without worker threads; compressing on the writer thread\n");
   }
   ~ZstdSink() override {
     ZSTD_freeCCtx(cctx_);

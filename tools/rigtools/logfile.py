@@ -24,7 +24,7 @@ SYNC = 0xEDA1DA01
 HEADER = struct.Struct(">IqqII")
 ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
 SUFFIX = ".zst"
-CHUNK = 1 << 20
+CHUNK = 1 << 17            # compressed bytes per read: ~130 kB, up to ~20 MB of log (bounded memory)
 DEFAULT_LEVEL = 3
 
 
@@ -111,16 +111,17 @@ def _parse(chunks, path):
     for chunk in chunks:
         buf += chunk
         pos, size = 0, len(buf)
-        while size - pos >= HEADER.size:
-            sync, num, stamp, clen, dlen = HEADER.unpack_from(buf, pos)
-            if sync != SYNC:
-                raise LogFormatError(f"{path}: not an LCM event log (bad sync word at byte {pos})")
-            start = pos + HEADER.size
-            end = start + clen + dlen
-            if end > size:
-                break
-            yield Event(num, stamp, buf[start:start + clen].decode(), bytes(buf[start + clen:end]))
-            pos = end
+        with memoryview(buf) as view:           # one copy per event's data, not two
+            while size - pos >= HEADER.size:
+                sync, num, stamp, clen, dlen = HEADER.unpack_from(buf, pos)
+                if sync != SYNC:
+                    raise LogFormatError(f"{path}: not an LCM event log (bad sync word at byte {pos})")
+                start = pos + HEADER.size
+                end = start + clen + dlen
+                if end > size:
+                    break
+                yield Event(num, stamp, str(view[start:start + clen], "utf-8"), bytes(view[start + clen:end]))
+                pos = end
         del buf[:pos]
     # A partial record at the end (a log cut short) is dropped, as liblcm does.
 
