@@ -7,10 +7,11 @@
 //
 // With --zstd LEVEL the writer thread frames each event exactly as an LCM
 // event log does and streams the bytes through zstd (one zstd frame, the
-// standard format: `zstd -d` gives back the plain log byte for byte). The
-// compression itself runs on zstd's own worker threads (--zstd-workers), so
-// the writer thread only hands over buffers; the stream is flushed every
-// second, so a logger killed with SIGKILL leaves a log readable up to then.
+// standard format: `zstd -d` gives back the plain log byte for byte). It
+// compresses on the writer thread (the rig's 14 MB/s cost it ~2 % of a core;
+// --zstd-workers N hands the work to zstd's own threads instead); the stream
+// is flushed every second, so a logger killed with SIGKILL leaves a log
+// readable up to then.
 //   rig_logger --lcm-url URL --channels REGEX --output FILE [--zstd LEVEL [--zstd-workers N]]
 #include <lcm/lcm-cpp.hpp>
 #include <poll.h>
@@ -270,7 +271,7 @@ std::string with_max_recv_buffer(const std::string& url) {
 
 int main(int argc, char** argv) {
   std::string url, channels = ".*", output;
-  int zstd_level = 0, zstd_workers = 1;   // level 0: a plain LCM log
+  int zstd_level = 0, zstd_workers = 0;   // level 0: a plain LCM log; workers 0: on the writer thread
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {

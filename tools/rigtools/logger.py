@@ -36,8 +36,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--raw", action="store_true", help="write a plain LCM log (for lcm-logplayer)")
     parser.add_argument("--zstd-level", type=int, default=DEFAULT_LEVEL,
                         help=f"zstd level of a compressed log (default {DEFAULT_LEVEL})")
-    parser.add_argument("--zstd-workers", type=int, default=1,
-                        help="zstd worker threads (default 1; 0: compress on the logger's writer thread)")
+    parser.add_argument("--zstd-workers", type=int, default=0,
+                        help="zstd worker threads (default 0: compress on the logger's writer thread)")
     parser.add_argument("-c", "--channels", default=".*", help="channel regex (default: all)")
     parser.add_argument("--lcm-url", help="LCM URL (default: LCM_DEFAULT_URL or config/transport.yaml)")
     parser.add_argument("--duration", type=float, help="stop after this many seconds")
