@@ -128,13 +128,15 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
             Figure("frames_mb_s", "the same in MB/s", "MB/s"),
             Figure("zstd_small_step", "compressed log (default): highest step of small messages kept with zero "
                    "loss (asked rate)", "msg/s", (">=", 80000),
-                   "the logger's receive thread descheduled longer than its socket buffer lasts (other load on "
-                   "the 2 cores: the plain log loses in the same runs)"),
+                   "the logger's receive thread descheduled longer than its socket buffer lasts under other "
+                   "load on the 2 cores (the plain log lost there too, at higher rates; not yet measured on a "
+                   "quiet machine)"),
             Figure("zstd_small_msgs_per_s", "the same, rate the publisher achieved", "msg/s"),
             Figure("zstd_frames_step", "compressed log (default): highest step of 320×240 RGB frames kept with "
                    "zero loss (asked rate)", "frames/s", (">=", 1920),
-                   "the logger's receive thread descheduled longer than its socket buffer lasts (other load on "
-                   "the 2 cores: the plain log loses in the same runs)"),
+                   "the logger's receive thread descheduled longer than its socket buffer lasts under other "
+                   "load on the 2 cores (the plain log lost there too, at higher rates; not yet measured on a "
+                   "quiet machine)"),
             Figure("zstd_frames_per_s", "the same, rate the publisher achieved", "frames/s"),
             Figure("zstd_frames_mb_s", "the same in MB/s", "MB/s"),
             Figure("zstd_frames_ratio", "compression ratio of the bench's frames (a repeating pattern: an upper "
