@@ -37,6 +37,7 @@ import numpy as np
 import rig
 from rigcommon.config import REPO_ROOT, load_rig
 from rigcommon.netns import require_isolated
+from rigtools.logfile import resolve_log
 from rigtools.messages import read_log
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
@@ -46,7 +47,7 @@ def run_rig(runs: Path, *args: str) -> tuple[Path, list[dict]]:
     proc = subprocess.run([RIG, "run", "--runs-dir", str(runs), "--no-report", *args], capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(f"rig run {' '.join(args)} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
-    return runs / "latest" / "rig.lcmlog", json.loads((runs / "latest" / "results.json").read_text())
+    return resolve_log(runs / "latest"), json.loads((runs / "latest" / "results.json").read_text())
 
 
 def timing_figures(results: list[dict]) -> dict:

@@ -136,7 +136,30 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
             Figure("frames_per_s", "320×240 RGB frames kept with zero loss (≥: the publisher's limit)", "frames/s",
                    (">=", 60),
                    "the logger's disk writes (the rig needs 60 frames/s: two cameras at 30 Hz)"),
-            Figure("frames_mb_s", "the same in MB/s", "MB/s")]),
+            Figure("frames_mb_s", "the same in MB/s", "MB/s"),
+            Figure("zstd_small_step", "compressed log (default): highest step of small messages kept with zero "
+                   "loss (asked rate)", "msg/s", (">=", 80000),
+                   "the logger's receive thread descheduled longer than its socket buffer lasts under other "
+                   "load on the 2 cores (the plain log lost there too, at higher rates; not yet measured on a "
+                   "quiet machine)"),
+            Figure("zstd_small_msgs_per_s", "the same, rate the publisher achieved", "msg/s"),
+            Figure("zstd_frames_step", "compressed log (default): highest step of 320×240 RGB frames kept with "
+                   "zero loss (asked rate)", "frames/s", (">=", 1920),
+                   "the logger's receive thread descheduled longer than its socket buffer lasts under other "
+                   "load on the 2 cores (the plain log lost there too, at higher rates; not yet measured on a "
+                   "quiet machine)"),
+            Figure("zstd_frames_per_s", "the same, rate the publisher achieved", "frames/s"),
+            Figure("zstd_frames_mb_s", "the same in MB/s", "MB/s"),
+            Figure("zstd_frames_ratio", "compression ratio of the bench's frames (a repeating pattern: an upper "
+                   "bound; a real run's log: see the run folder benchmark)", "×")]),
+        Bench("run folder of the default make run (powercube7 ksom, three tasks)", [PY, "bench/bench_run_folder.py"], [
+            Figure("folder_mb", "run folder size", "MB", ("<=", 30), "can.log, the bridge's plain-text CAN log"),
+            Figure("log_mb", "rig.lcmlog.zst", "MB"),
+            Figure("plain_log_mb", "the same log uncompressed", "MB"),
+            Figure("ratio", "compression ratio of the run's log", "×"),
+            Figure("can_log_mb", "can.log (arm_bridge --can-log, plain text)", "MB"),
+            Figure("export_s", "rig export --mcap of the run", "s"),
+            Figure("mcap_mb", "the MCAP file", "MB")]),
     ]
 
 
