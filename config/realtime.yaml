@@ -9,9 +9,8 @@
 # simulator's physics and CAN service run highest, then the bridge's cycle,
 # then the per-frame work of the tracker and the controller, then the
 # scenario (the target generator and judge) and the cameras. Everything not
-# listed stays SCHED_OTHER: the logger (its compressing writer threads would
-# add to the real-time load; its receive thread keeps up through a large
-# socket buffer), reports, model training.
+# listed stays SCHED_OTHER: the logger's writer and compression threads,
+# reports, model training.
 fifo_priority:
   delay_relay: 85      # fault injection only (rig run-distributed --link-delay): it is the network
   sim_arm: 82          # its module-bus thread gets +1
@@ -22,4 +21,6 @@ fifo_priority:
                        # children start SCHED_OTHER (SCHED_RESET_ON_FORK) unless listed here
   sim_arm_render: 40   # the simulator's render worker (a camera): below every control loop, above
                        # SCHED_OTHER, so a busy machine cannot take the cameras' frame rate
+  logger_receive: 30   # rig_logger's receive thread only (set by `rig log`): a busy machine must not
+                       # make it lose what the rig said; its writer and zstd threads stay SCHED_OTHER
 lock_memory: true      # mlockall in sim_arm and arm_bridge: no page fault inside a cycle

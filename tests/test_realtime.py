@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -30,7 +31,7 @@ def test_command_wraps_only_listed_processes():
     assert realtime.command("arm_bridge", ["x"], False) == ["x"]
     # the hardware stand-in above the driver, the driver above the per-frame work
     assert prio["sim_arm"] > prio["arm_bridge"] > prio["controller"] > prio["rig"] > prio["sim_arm_render"]
-    assert "logger" not in prio
+    assert "logger" not in prio and prio["sim_arm_render"] > prio["logger_receive"]
 
 
 @needs_fifo
@@ -74,3 +75,29 @@ def test_priorities_out_of_range_are_refused(tmp_path, monkeypatch):
     monkeypatch.setenv("RIG_CONFIG_DIR", str(tmp_path))
     with pytest.raises(realtime.ConfigError, match="fifo_priority.arm_bridge"):
         realtime.settings()
+
+
+@needs_fifo
+def test_rig_log_raises_only_the_loggers_receive_thread(tmp_path):
+    """`rig log` gives rig_logger's receive (main) thread its FIFO priority; the
+    writer thread, started before, stays SCHED_OTHER with its nicer value."""
+    import json
+    import signal
+    import time
+    proc = subprocess.Popen([str(REPO_ROOT / ".venv" / "bin" / "rig"), "log", "-o", str(tmp_path / "x.lcmlog.zst")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 20
+        threads = []
+        while time.monotonic() < deadline:
+            children = [int(p) for p in (Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split())]
+            threads = realtime.snapshot(children[0]) if children else []
+            if any(t["policy"] == "SCHED_FIFO" for t in threads):
+                break
+            time.sleep(0.1)
+        fifo = [t for t in threads if t["policy"] == "SCHED_FIFO"]
+        assert len(fifo) == 1 and fifo[0]["priority"] == realtime.priority_of("logger_receive"), threads
+        assert any(t["policy"] == "SCHED_OTHER" for t in threads), threads
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=20)

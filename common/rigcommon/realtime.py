@@ -67,6 +67,19 @@ def raise_self(name: str) -> bool:
     return True
 
 
+def raise_thread(tid: int, name: str) -> bool:
+    """One thread (a process's main thread: its pid) to `name`'s priority, where allowed;
+    threads it has already started keep theirs."""
+    prio = priority_of(name)
+    if prio is None:
+        return False
+    try:
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(prio))
+    except OSError:
+        return False
+    return True
+
+
 def lower_self() -> None:
     """Back to SCHED_OTHER (the launcher, once the rig has stopped: reports are not real-time)."""
     if os.sched_getscheduler(0) != os.SCHED_OTHER:

@@ -19,6 +19,7 @@ from pathlib import Path
 import lcm
 
 import rig
+from rigcommon import realtime
 from rigcommon.config import REPO_ROOT, RIG_NAMES, config_hash, lcm_url
 from rigcommon.heartbeat import Heartbeat
 from rigcommon.netns import require_isolated
@@ -93,6 +94,7 @@ def run(args) -> int:
         logger.wait()
         print(f"rig log: rig_logger failed to start (status {logger.returncode})", file=sys.stderr)
         return 1
+    realtime.raise_thread(logger.pid, "logger_receive")  # its receive thread only; writer and zstd stay normal
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))
