@@ -118,6 +118,16 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
             Figure("pair_us_p99", "tracker, p99 of 5000 pairs", us)]),
         rig_bench("idle", []),
         rig_bench("one core kept busy (bench/busy_core.py)", ["--busy"]),
+        Bench("rig run --rig vertical2, both laws, both square waves, 10 runs, one core kept busy",
+              [PY, "bench/bench_vertical2_runs.py", "--runs", "10", "--busy"], [
+            Figure("completed", "runs that completed (no FAULT, no BEYOND_SOFT)", "of 10", (">=", 10),
+                   "a bridge FAULT or a module's own limit halting the arm"),
+            Figure("timing_valid", "runs whose scored window is valid (no simulator lag, camera ≥ 90 %)", "of 10",
+                   (">=", 10), "the physics loop or the renderer preempted"),
+            Figure("verify_violations", "verify_can.py violations, all runs", "", ("<=", 0)),
+            Figure("verify_strict_pass", "runs passing verify_can.py --strict-timing", "of 10", (">=", 10),
+                   "acks later than the 0.9 ms window of a 1 kHz cycle (≈ 0.5 ms of it is wire time "
+                   "on the 1 Mbit/s bus model; the rest is two Python processes' scheduling)")]),
         Bench("arm_bridge cycle against emulated modules (1 Mbit/s bus model)", [PY, "bench/bench_bridge.py", "--seconds", "5"], [
             Figure("powercube7_100hz_achieved_hz", "7 modules, velocity mode, 100 Hz asked", hz, (">=", 99)),
             Figure("powercube7_1000hz_achieved_hz", "7 modules, velocity mode, 1 kHz asked (bus ceiling ≈ 530–640 Hz)", hz),

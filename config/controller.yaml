@@ -33,10 +33,15 @@ powercube7:
       continuous: true           # Ā(u) blended over the k nearest nodes by |u − w_γ| (false: winner's ΣhA)
       neighbours: 8              # k
       rho: 0.5                   # kernel width, × the median spacing of lattice-neighbour centres
-      null_gain: 3.0             # K_n, s⁻¹: pull towards the coarse move θ_map(u) in the map's null space (0: off; needs ARM_STATUS)
+      # K_n, s⁻¹: pull towards the coarse move θ_map(u) in the map's null space (0: off; needs ARM_STATUS).
+      # 3 tracks the line at ~2 mm in the rig (6 mm without), but with 10 % of ARM_STATUS lost
+      # on every link (tests/faults/test_link_loss.py) positioning ended at 0.13 px against
+      # 0.012 px without it: off by default until the pull survives a lossy bus.
+      null_gain: 0.0
       null_rank: 3               # rank of Ā_γ whose complement is the null space (LJ has rank 3)
       null_corrections: 2        # leak corrections of the blended projector (0: plain blend)
-      integral_gain: 1.0         # K_i, s⁻²: integral of the image error (0: off) ...
+      integral_gain: 0.0         # K_i, s⁻²: integral of the image error (0: off; 1 gave 0.15 px positioning
+                                 # under 5 ± 5 ms link delay against 0.03 px without) ...
       integral_leak_s: 10        # ... leaking with this time constant (0: no leak) ...
       integral_limit: 5          # ... and clamped to ± this, px·s
     training:
