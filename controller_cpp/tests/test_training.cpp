@@ -134,7 +134,9 @@ TEST_F(DefaultModels, WeightedMapRestrainsJointThreeOnTheLine) {
 // integral) on the rig's trained weighted map: from home, through the rig's
 // measurement path (30 Hz, 40 ms late, 0.03 px), the paper's line with
 // feed-forward. Modest bounds; the study's numbers are in bench/RESULTS.md.
-TEST_F(DefaultModels, ConfiguredKsomLawTracksTheLineFromHome) {
+// The pull law of issue 14 (the config's ksom.servo with the null-space pull
+// switched on, K_n = 3 s⁻¹: the pull is off by default, see config/controller.yaml).
+TEST_F(DefaultModels, KsomPullLawTracksTheLineFromHome) {
   const KsomModel m = train(100);
   const Eigen::Vector3d a(0.3, 0.7, 0.05), b(-0.2, 0.6, 0.28);
   const double T = (b - a).norm() / 0.02, dt = 1.0 / 30;
@@ -142,8 +144,8 @@ TEST_F(DefaultModels, ConfiguredKsomLawTracksTheLineFromHome) {
   const PlantOptions plant{0.04, 0.03, 7};
   double rms[2];
   for (int k = 0; k < 2; ++k) {
-    const KsomServoOptions o = k == 0 ? r.settings.servo : KsomServoOptions{};
-    ASSERT_TRUE(k == 1 || o.null_gain > 0) << "config's ksom.servo has no null-space pull";
+    KsomServoOptions o = k == 0 ? r.settings.servo : KsomServoOptions{};
+    if (k == 0) o.null_gain = 3.0;
     const KsomServoMap map(m, r.settings.servo_sigma, o.null_rank);
     int winner = -1;
     Vec4 integral = Vec4::Zero();
@@ -162,8 +164,8 @@ TEST_F(DefaultModels, ConfiguredKsomLawTracksTheLineFromHome) {
     for (size_t i = first; i < run.error_mm.size(); ++i) sum += run.error_mm[i] * run.error_mm[i];
     rms[k] = std::sqrt(sum / double(run.error_mm.size() - first));
   }
-  EXPECT_LT(rms[0], 1.0) << "configured law, line r.m.s. mm";
-  EXPECT_LT(rms[0], 0.5 * rms[1]) << "configured " << rms[0] << " mm vs paper-literal " << rms[1] << " mm";
+  EXPECT_LT(rms[0], 1.0) << "pull law, line r.m.s. mm";
+  EXPECT_LT(rms[0], 0.5 * rms[1]) << "pull law " << rms[0] << " mm vs paper-literal " << rms[1] << " mm";
 }
 
 }  // namespace
