@@ -40,7 +40,8 @@ vertical2:
   current_scale: 1.0
   limit_braking_gain: 5.0
   limit_deceleration_fraction: 0.5
-  velocity_window_s: 0.004    # velocity from the acks' positions over 4 ms (its age: half of it)
+  velocity_window_s: 0.01     # velocity from the acks' positions over 10 ms (its age: half of it;
+                              # over 4 ms, acks bunched by a late wake-up gave 2.8x the true speed)
   # Velocity from the acks' positions and arrival times; current is the applied
   # command. A cycle is then 2 FCUR + a watchdog refresh + 2 acks, ~0.6 ms on a
   # 1 Mbit/s bus; polling velocity too made it ~0.8 ms and half the acks late.

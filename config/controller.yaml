@@ -30,7 +30,10 @@ powercube7:
     # selected by `controller --ksom-paper`. Only the map, the features and the
     # measured joints enter the law; no model Jacobian, no per-step pseudo-inverse.
     servo:
-      continuous: true           # Ā(u) blended over the k nearest nodes by |u − w_γ| (false: winner's ΣhA)
+      # Ā(u) blended over the k nearest nodes by |u − w_γ| (false: winner's ΣhA). Off by default:
+      # with 10 % LCM loss on every link two of five positioning runs diverged (68, 81 px) with it,
+      # none of five without.
+      continuous: false
       neighbours: 8              # k
       rho: 0.5                   # kernel width, × the median spacing of lattice-neighbour centres
       # K_n, s⁻¹: pull towards the coarse move θ_map(u) in the map's null space (0: off; needs ARM_STATUS).

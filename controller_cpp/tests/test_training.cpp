@@ -134,8 +134,8 @@ TEST_F(DefaultModels, WeightedMapRestrainsJointThreeOnTheLine) {
 // integral) on the rig's trained weighted map: from home, through the rig's
 // measurement path (30 Hz, 40 ms late, 0.03 px), the paper's line with
 // feed-forward. Modest bounds; the study's numbers are in bench/RESULTS.md.
-// The pull law of issue 14 (the config's ksom.servo with the null-space pull
-// switched on, K_n = 3 s⁻¹: the pull is off by default, see config/controller.yaml).
+// The law of issue 14: the config's ksom.servo with the continuous map and the
+// null-space pull (K_n = 3 s⁻¹) switched on (both off by default, see config/controller.yaml).
 TEST_F(DefaultModels, KsomPullLawTracksTheLineFromHome) {
   const KsomModel m = train(100);
   const Eigen::Vector3d a(0.3, 0.7, 0.05), b(-0.2, 0.6, 0.28);
@@ -145,7 +145,7 @@ TEST_F(DefaultModels, KsomPullLawTracksTheLineFromHome) {
   double rms[2];
   for (int k = 0; k < 2; ++k) {
     KsomServoOptions o = k == 0 ? r.settings.servo : KsomServoOptions{};
-    if (k == 0) o.null_gain = 3.0;
+    if (k == 0) o.continuous = true, o.null_gain = 3.0;
     const KsomServoMap map(m, r.settings.servo_sigma, o.null_rank);
     int winner = -1;
     Vec4 integral = Vec4::Zero();

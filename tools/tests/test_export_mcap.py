@@ -37,7 +37,9 @@ def test_export_matches_the_lcm_log(recorded_run, tmp_path):
                 "rig.sim_truth_t", "rig.target_t"} <= names
         props = {s.name: json.loads(s.data)["properties"] for s in schemas.values()}
         got = {}
-        for schema, channel, message in reader.iter_messages():
+        # in file order: the LCM log's receive stamps of one channel can repeat or step back
+        # by a µs across the logger's threads, and mcap's default would sort them
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
             assert channel.message_encoding == "json"
             body = json.loads(message.data)
             assert set(body) <= set(props[schema.name]), (schema.name, set(body) - set(props[schema.name]))
