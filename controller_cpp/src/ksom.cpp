@@ -227,17 +227,20 @@ void KsomServoMap::nearest(const Vec4& u, int start, int k, std::vector<std::pai
   examined_ = examined;
 }
 
+void KsomServoMap::winner_only(const Vec4& u, KsomBlend& out) const {
+  out.A = blended_[out.winner];
+  out.N = null_[out.winner];
+  out.G = pinv_[out.winner];
+  out.theta_map = offset_[out.winner] + out.A * u;
+  out.nodes = 1;
+}
+
 void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, KsomBlend& out,
                          bool with_null) const {
   const bool need_null = with_null || o.null_gain > 0;
   if (!o.continuous) {
     out.winner = winner(u, start);
-    out.A = blended_[out.winner];
-    out.N = null_[out.winner];
-    out.G = pinv_[out.winner];
-    out.theta_map = offset_[out.winner] + out.A * u;
-    out.nodes = 1;
-    return;
+    return winner_only(u, out);
   }
   nearest(u, start, o.neighbours, scratch_);
   out.winner = scratch_.front().second;
@@ -267,12 +270,7 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
     }
   }
   if (s <= 0 || !std::isfinite(s)) {  // k+1 nodes at one distance: the winner alone
-    out.A = blended_[out.winner];
-    out.N = null_[out.winner];
-    out.G = pinv_[out.winner];
-    out.theta_map = offset_[out.winner] + out.A * u;
-    out.nodes = 1;
-    return;
+    return winner_only(u, out);
   }
   const double inv = 1 / s;
   out.A *= inv;

@@ -196,6 +196,7 @@ class KsomServoMap {
   int last_examined() const { return examined_; }
 
  private:
+  void winner_only(const Vec4& u, KsomBlend& out) const;   // the blend of the winner alone
   const KsomModel& model_;
   std::vector<Mat64> blended_;
   std::vector<Mat66> null_;
