@@ -96,8 +96,7 @@ def main(argv=None) -> int:
     except (can.CanError, OSError, ValueError, ImportError) as exc:
         print(f"{PROG}: cannot open CAN bus {where}: {exc}", file=sys.stderr)
         return 4
-    from rigcommon.realtime import lock_memory
-    lock_memory()          # no page fault inside a cycle (when running SCHED_FIFO)
+    from rigcommon import realtime
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
@@ -107,6 +106,7 @@ def main(argv=None) -> int:
         bridge = Bridge(rig_cfg, settings, lc, bus, can_log=can_log)
         logging.getLogger(PROG).info("rig %s, session %d, CAN %s, LCM %s, %g Hz",
                                      rig_cfg.name, bridge.session, where, url, settings.cycle_hz)
+        realtime.enter(PROG)   # imports done: homing and the cycle at FIFO, memory locked
         try:
             bridge.start()
         except StartupError as exc:

@@ -23,4 +23,11 @@ fifo_priority:
                        # SCHED_OTHER, so a busy machine cannot take the cameras' frame rate
   logger_receive: 30   # rig_logger's receive thread only (set by `rig log`): a busy machine must not
                        # make it lose what the rig said; its writer and zstd threads stay SCHED_OTHER
+# Start SCHED_OTHER and raise themselves when their start-up is done (the
+# render worker, a child of sim_arm, likewise once its scene is loaded):
+# seconds of imports, URDF loading and homing at FIFO priority would fill a
+# CPU's real-time budget (sched_rt_runtime_us, 95 %), and the kernel then
+# stops every FIFO thread on that CPU for up to 50 ms, the modules' watchdog
+# included (issue 13). The C++ processes start in milliseconds: chrt.
+after_start_up: [sim_arm, arm_bridge]
 lock_memory: true      # mlockall in sim_arm and arm_bridge: no page fault inside a cycle

@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     from rigcommon.heartbeat import Heartbeat
     from rigcommon.lcm_decode import Undecodable, decode
     from rigcommon.netns import require_isolated
-    from rigcommon.realtime import lock_memory
+    from rigcommon import realtime
 
     from .module_bus import ModuleBus
     from .simulator import Simulator
@@ -104,7 +104,6 @@ def main(argv=None) -> int:
     # The CAN thread must get the GIL within a fraction of a millisecond
     # while the physics loop runs (default switch interval: 5 ms).
     sys.setswitchinterval(0.0005)
-    lock_memory()
     stop = Stop()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
@@ -198,6 +197,7 @@ def main(argv=None) -> int:
     lc_fd = lc.fileno()
     gc.collect()
     gc.freeze()        # the world, models and modules live to the end: no full collection scans them
+    realtime.enter(PROGRAM)    # start-up done: FIFO from here (the module-bus thread raises itself above)
     mbus.start()
     start = time.monotonic()
     sim.pacer.start(start)

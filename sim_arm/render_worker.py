@@ -21,7 +21,6 @@ def _worker(rig_path: str, settings, url: str, conn) -> None:
     import lcm
 
     from rigcommon.realtime import become
-    become("sim_arm_render")    # spawned from a SCHED_FIFO simulator: rendering runs below every loop
 
     from rigcommon.config import load_rig
 
@@ -36,6 +35,7 @@ def _worker(rig_path: str, settings, url: str, conn) -> None:
     except Exception:
         conn.send(("failed", traceback.format_exc()))
         return
+    become("sim_arm_render")    # the scene is loaded: rendering at its own priority, below every loop
     conn.send(("ready", os.getpid()))
     while True:
         try:

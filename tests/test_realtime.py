@@ -26,8 +26,11 @@ def run_py(code: str, argv_prefix=()) -> str:
 
 def test_command_wraps_only_listed_processes():
     prio = realtime.settings()["fifo_priority"]
-    assert realtime.command("arm_bridge", ["x"], True) == ["chrt", "-f", str(prio["arm_bridge"]), "x"]
+    assert realtime.command("controller", ["x"], True) == ["chrt", "-f", str(prio["controller"]), "x"]
     assert realtime.command("ksom_train", ["x"], True) == ["x"]
+    assert realtime.command("controller", ["x"], False) == ["x"]
+    # the Python loops raise themselves once started (their start-up would fill the RT budget)
+    assert realtime.command("arm_bridge", ["x"], True) == ["env", f"{realtime.ENV}=1", "x"]
     assert realtime.command("arm_bridge", ["x"], False) == ["x"]
     # the hardware stand-in above the driver, the driver above the per-frame work
     assert prio["sim_arm"] > prio["arm_bridge"] > prio["controller"] > prio["rig"] > prio["sim_arm_render"]
@@ -40,9 +43,9 @@ def test_a_listed_process_and_every_thread_it_starts_run_fifo():
             "t = threading.Thread(target=time.sleep, args=(0.5,)); t.start(); "
             "print(json.dumps(realtime.snapshot(os.getpid())))")
     import json
-    threads = json.loads(run_py(code, realtime.command("arm_bridge", [], True)))
+    threads = json.loads(run_py(code, realtime.command("controller", [], True)))
     assert len(threads) == 2
-    want = realtime.priority_of("arm_bridge")
+    want = realtime.priority_of("controller")
     assert all(t["policy"] == "SCHED_FIFO" and t["priority"] == want for t in threads), threads
 
 
@@ -57,8 +60,30 @@ def test_children_of_the_launcher_start_normal_and_the_render_worker_takes_its_o
     assert int(parent) == os.SCHED_FIFO and int(child) == os.SCHED_OTHER
     code = ("import os; from rigcommon import realtime; realtime.become('sim_arm_render'); "
             "print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)")
+    # its parent, sim_arm, starts SCHED_OTHER and tells it by the environment
     policy, prio = run_py(code, realtime.command("sim_arm", [], True)).split()
     assert int(policy) == os.SCHED_FIFO and int(prio) == realtime.priority_of("sim_arm_render")
+
+
+@needs_fifo
+def test_a_process_raised_after_start_up_starts_normal_and_enters_fifo_with_its_threads():
+    code = ("import os, threading, time; from rigcommon import realtime; "
+            "before = os.sched_getscheduler(0); entered = realtime.enter('sim_arm'); "
+            "t = threading.Thread(target=lambda: print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)); "
+            "t.start(); t.join(); print(before, entered)")
+    inner, outer = run_py(code, realtime.command("sim_arm", [], True)).splitlines()
+    before, entered = outer.split()[:2]
+    assert int(before) == os.SCHED_OTHER and entered == "True"
+    assert inner.split() == [str(os.SCHED_FIFO), str(realtime.priority_of("sim_arm"))]
+    # without the launcher's word, enter() leaves a hand-started process alone
+    assert run_py("from rigcommon import realtime; print(realtime.enter('sim_arm'))") == "False"
+
+
+def test_after_start_up_names_must_have_a_priority(tmp_path, monkeypatch):
+    (tmp_path / "realtime.yaml").write_text("fifo_priority:\n  arm_bridge: 80\nafter_start_up: [sim_arm]\n")
+    monkeypatch.setenv("RIG_CONFIG_DIR", str(tmp_path))
+    with pytest.raises(realtime.ConfigError, match="after_start_up"):
+        realtime.settings()
 
 
 @pytest.mark.skipif(os.getuid() != 0 or shutil.which("setpriv") is None, reason="needs root to drop to nobody")

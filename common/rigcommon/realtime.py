@@ -3,7 +3,13 @@
 The launcher starts a listed process as `chrt -f PRIORITY ...`, so every
 thread it creates inherits SCHED_FIFO; a process lowers what must not run
 at that priority (the simulator's render worker) and raises what must run
-above it (the simulator's CAN thread). Without the privilege (not root, no
+above it (the simulator's CAN thread). The processes listed under
+`after_start_up` start SCHED_OTHER instead, with RIG_REALTIME=1 in their
+environment, and raise themselves (`enter`) once their start-up is done:
+seconds of imports and model loading at FIFO priority would fill a CPU's
+real-time budget, and the kernel then stops every FIFO thread on that CPU,
+the highest included, for up to 50 ms (measured here: a FIFO 95 thread
+waited 41-51 ms while two FIFO 10 loops filled both CPUs). Without the privilege (not root, no
 RLIMIT_RTPRIO) everything runs at normal priority and the launcher says so
 once; `available()` tells which, `snapshot(pid)` what each thread got.
 """
@@ -18,6 +24,7 @@ from pathlib import Path
 from .config import ConfigError, config_dir, load_yaml
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
+ENV = "RIG_REALTIME"      # set by the launcher for a process that raises itself (`enter`)
 POLICY_NAMES = {os.SCHED_OTHER: "SCHED_OTHER", os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR",
                 getattr(os, "SCHED_BATCH", 3): "SCHED_BATCH", getattr(os, "SCHED_IDLE", 5): "SCHED_IDLE"}
 
@@ -29,7 +36,12 @@ def settings() -> dict:
     for name, p in prio.items():
         if not isinstance(p, int) or not lo <= p < hi:    # < hi: a thread may be raised by one
             raise ConfigError(f"config/realtime.yaml: fifo_priority.{name} must be an integer in {lo}..{hi - 1}")
-    return {"fifo_priority": dict(prio), "lock_memory": bool(data.get("lock_memory", False))}
+    after = list(data.get("after_start_up") or [])
+    for name in after:
+        if name not in prio:
+            raise ConfigError(f"config/realtime.yaml: after_start_up names {name}, which has no fifo_priority")
+    return {"fifo_priority": dict(prio), "after_start_up": after,
+            "lock_memory": bool(data.get("lock_memory", False))}
 
 
 def priority_of(name: str) -> int | None:
@@ -50,9 +62,33 @@ def available() -> tuple[bool, str]:
 
 
 def command(name: str, argv: list[str], enabled: bool) -> list[str]:
-    """argv, started at the configured FIFO priority when enabled and listed."""
+    """argv, started at the configured FIFO priority when enabled and listed (or,
+    for an `after_start_up` process, told to raise itself when it is ready)."""
     prio = priority_of(name) if enabled else None
-    return ["chrt", "-f", str(prio), *argv] if prio is not None else list(argv)
+    if prio is None:
+        return list(argv)
+    if name in settings()["after_start_up"]:
+        return ["env", f"{ENV}=1", *argv]
+    return ["chrt", "-f", str(prio), *argv]
+
+
+def wanted() -> bool:
+    """Whether the launcher asked this process (or its parent) to raise itself."""
+    return os.environ.get(ENV) == "1"
+
+
+def enter(name: str) -> bool:
+    """Start-up done: this thread (and what it starts from now on) at `name`'s FIFO
+    priority, memory locked; a no-op unless the launcher asked for it."""
+    if not wanted():
+        return False
+    prio = priority_of(name)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+    except OSError:
+        return False
+    lock_memory()
+    return True
 
 
 def raise_self(name: str) -> bool:
@@ -104,9 +140,9 @@ def raise_this_thread(by: int = 1) -> bool:
 
 
 def become(name: str) -> None:
-    """A child of a FIFO process (the render worker) takes its own configured
+    """A child of a real-time process (the render worker) takes its own configured
     priority, every thread it has so far included; SCHED_OTHER when unlisted."""
-    if not is_fifo():
+    if not (is_fifo() or wanted()):
         return
     prio = priority_of(name)
     policy, param = (os.SCHED_FIFO, os.sched_param(prio)) if prio else (os.SCHED_OTHER, os.sched_param(0))
