@@ -21,11 +21,11 @@ import time
 from collections import deque
 
 import rig
+from powercube import codec as c
 from rigcommon.config import channel
 from rigcommon.heartbeat import Heartbeat
 from rigcommon.lcm_decode import Undecodable, decode
 
-from . import codec as c
 from .driver import PowerCubeDriver
 from .safety import REASONS, CommandGate, JointLimits, SafetyBoundary, Settings
 

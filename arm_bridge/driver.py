@@ -3,8 +3,8 @@ startup (find, reset, home, check limits) and the per-cycle exchange.
 
 Every frame sent and received goes to `on_frame(direction, can.Message)`
 (CAN_TRAFFIC mirror, CAN log). udp_multicast returns our own frames: host
-ids (0x0C1..0x0FF, 0x100) are skipped; reply ids 0x0A1..0x0BF are read;
-any other id is counted as foreign (and mirrored).
+ids are skipped, reply ids are read, any other id is counted as foreign
+(and mirrored); powercube.ids says which id is which.
 
 Every reply frame read ends up in exactly one place: the reply to a
 request of this exchange, a late reply to a request that timed out
@@ -22,16 +22,12 @@ from dataclasses import dataclass
 
 import can
 
-from . import codec as c
+from powercube import codec as c
+from powercube import ids
 
 TX, RX = 1, 2
 MAX_OVERDUE = 256                  # timed-out requests remembered for their late replies
-
-
-def is_host_id(arbitration_id: int) -> bool:
-    return (arbitration_id == c.ID_ALL
-            or c.ID_GET + c.MIN_MODULE <= arbitration_id <= c.ID_GET + c.MAX_MODULE
-            or c.ID_SET + c.MIN_MODULE <= arbitration_id <= c.ID_SET + c.MAX_MODULE)
+MAX_LATE = 64                      # late replies kept for the caller between two take_late()
 
 
 class StartupError(RuntimeError):
@@ -84,12 +80,12 @@ class PowerCubeDriver:
             msg = self.bus.recv(timeout=max(0.0, end - self.clock()))
             if msg is None:
                 return None
-            if c.ID_ACK + c.MIN_MODULE <= msg.arbitration_id <= c.ID_ACK + c.MAX_MODULE:
+            if ids.is_reply_id(msg.arbitration_id):
                 self.received += 1
                 if self.on_frame:
                     self.on_frame(RX, msg)
                 return msg
-            if not is_host_id(msg.arbitration_id) or msg.is_error_frame or msg.is_remote_frame:
+            if not ids.is_host_id(msg.arbitration_id) or msg.is_error_frame or msg.is_remote_frame:
                 self.foreign += 1
                 if self.on_frame:
                     self.on_frame(RX, msg)
@@ -112,12 +108,7 @@ class PowerCubeDriver:
             msg = self.receive(max(0.0, end - self.clock()))
             if msg is None:
                 break
-            data = bytes(msg.data)
-            key = None
-            for n in (2, 1):
-                if (msg.arbitration_id, data[:n]) in waiting:
-                    key = (msg.arbitration_id, data[:n])
-                    break
+            key = next((k for k in c.reply_keys(msg) if k in waiting), None)
             if key is None:
                 self._stray(msg)
                 continue
@@ -153,16 +144,14 @@ class PowerCubeDriver:
         if self.module_ids is not None and reply.module_id not in self.module_ids:
             self.unknown_module += 1
             return
-        data = bytes(msg.data)
-        for n in (2, 1):
-            key = (msg.arbitration_id, data[:n])
+        for key in c.reply_keys(msg):
             if self._overdue.get(key):
                 self._overdue[key] -= 1
                 if not self._overdue[key]:
                     del self._overdue[key]
                 self.late_replies += 1
                 self.late.append((reply, msg.timestamp))
-                del self.late[:-64]
+                del self.late[:-MAX_LATE]
                 return
         self.unsolicited += 1
 
@@ -172,8 +161,7 @@ class PowerCubeDriver:
 
     @staticmethod
     def _key(req: c.Request) -> tuple[int, bytes]:
-        reply_id, echo = c.reply_for(req)
-        return reply_id, bytes(echo)
+        return c.reply_for(req)
 
     def request(self, frame: c.Frame, timeout: float, retries: int = 1) -> c.Reply | None:
         for _ in range(max(1, retries)):
@@ -195,11 +183,12 @@ class PowerCubeDriver:
         infos = []
         for j in joints:
             mid = j.module_id
-            version = self.request(c.get_param(mid, c.P_VERSION), t, r)
+            query = c.get_param(mid, c.P_VERSION)
+            version = self.request(query, t, r)
             if version is None:
                 raise StartupError(
                     f"module {mid} ({j.name}) did not answer the firmware version query "
-                    f"(0x{c.ID_GET + mid:03X}: 0A 1D) within {t} s x {r}: is the arm (or sim_arm) "
+                    f"(0x{query.hex()}) within {t} s x {r}: is the arm (or sim_arm) "
                     "running on this CAN bus, with the configured module ids?")
             info = ModuleInfo(mid, j.name, version=version.value)
             serial = self.request(c.get_param(mid, c.P_SERIAL), t, r)
@@ -233,7 +222,7 @@ class PowerCubeDriver:
     def _state(self, mid: int, t: float, r: int) -> int:
         reply = self.request(c.get_param(mid, c.P_STATE), t, r)
         if reply is None:
-            raise StartupError(f"module {mid} did not answer the state word query (0x27)")
+            raise StartupError(f"module {mid} did not answer the state word query (0x{c.P_STATE:02X})")
         return reply.value
 
     def _check_limits(self, mid: int, j, settings, t: float, r: int) -> dict:

@@ -87,8 +87,9 @@ def main(argv=None) -> int:
         return send_request(args, lc, rig_cfg.name)
 
     import can
+    from powercube.canbus import bus_settings, open_bus
+
     from .bridge import Bridge
-    from .canbus import bus_settings, open_bus
     from .driver import StartupError
     where = bus_settings(args.can_interface, args.can_channel, args.can_bitrate)
     try:

@@ -35,7 +35,7 @@ def serve(rig_name: str, bitrate: int) -> None:
     import can
     import lcm
     import rig
-    from arm_bridge.canbus import enlarge_receive_buffer
+    from powercube.canbus import enlarge_receive_buffer
     from rigcommon.config import channel, load_rig
     from sim_arm.module_bus import ModuleBus
     from sim_arm.powercube_module import EmulatedModule
@@ -88,7 +88,7 @@ def measure(rig_name: str, cycle_hz: float, seconds: float, bitrate: int) -> dic
     import can
     import lcm
     from arm_bridge.bridge import Bridge
-    from arm_bridge.canbus import enlarge_receive_buffer
+    from powercube.canbus import enlarge_receive_buffer
     from arm_bridge.safety import Settings
     from rigcommon.config import load_rig, process_config
 

@@ -30,6 +30,7 @@ import can
 import lcm
 
 import rig as rigtypes
+from powercube import codec as c
 from rigcommon.config import load_rig
 
 URL = "udpm://239.255.76.67:7751?ttl=0&recv_buf_size=2097152"
@@ -57,12 +58,14 @@ def can_poller(ids, rate, stop, latencies):
         while not stop.is_set():
             mid = ids[k % len(ids)]
             k += 1
+            frame = c.get_param(mid, c.P_POS_STATE_DIO)
+            req = c.decode_request(frame)
             t0 = time.monotonic()
-            bus.send(can.Message(arbitration_id=0x0C0 + mid, data=bytes([0x0A, 0x62]), is_extended_id=False))
+            bus.send(frame.to_message())
             end = t0 + 0.2
             while time.monotonic() < end:
                 msg = bus.recv(timeout=max(0.0, end - time.monotonic()))
-                if msg is not None and msg.arbitration_id == 0x0A0 + mid:
+                if msg is not None and c.answers(msg, req):
                     latencies.append(time.monotonic() - t0)
                     break
             else:

@@ -78,7 +78,7 @@ def main(argv=None) -> int:
 
     import lcm
     import rig as rigtypes
-    from arm_bridge.canbus import bus_settings, open_bus
+    from powercube.canbus import bus_settings, open_bus
     from rigcommon.heartbeat import Heartbeat
     from rigcommon.lcm_decode import Undecodable, decode
     from rigcommon.netns import require_isolated

@@ -1,6 +1,6 @@
 """The CAN side of the simulator: emulated PowerCube modules on a python-can bus.
 
-    bus = arm_bridge.canbus.open_bus("sim_arm", interface, channel)
+    bus = powercube.canbus.open_bus("sim_arm", interface, channel)
     modules = [EmulatedModule(j, watchdog_timeout=0.1) for j in rig.joints]
     mbus = ModuleBus(bus, modules, bitrate=1_000_000)   # bitrate=None: no bandwidth model
     mbus.start()                       # receive thread; or call mbus.poll(timeout) yourself
@@ -12,16 +12,16 @@
             for m, q, qd in ...: m.update(t, q, qd)
     mbus.stop(); bus.shutdown()
 
-Frames not addressed to a host→module id (0x0C1..0x0DF, 0x0E1..0x0FF, 0x100)
-are ignored: udp_multicast delivers every bus's own frames back to it, so the
-modules' replies come back here too. Every other frame is counted once:
-handled, malformed (by DecodeError class), for a module id that is not
-here (`foreign_module`), or with an id that is neither a host nor a reply
-id (`foreign_id`). With `bitrate`, every frame occupies the
-modelled bus for `canbus.frame_bits(dlc) / bitrate` s: a request is handled
-when its transmission would be complete and its reply is sent when the
-modelled bus has carried it, so the cycle rate a host achieves is one a real
-500 kbit/s or 1 Mbit/s PowerCube bus could carry.
+Frames on a reply id (powercube.ids) are ignored: udp_multicast delivers
+every bus's own frames back to it, so the modules' replies come back here
+too. Every other frame is counted once: handled, malformed (by DecodeError
+class), for a module id that is not here (`foreign_module`), or with an id
+that is neither a host nor a reply id (`foreign_id`). With `bitrate`, every
+frame occupies the modelled bus for `powercube.canbus.frame_bits(dlc) /
+bitrate` s: a request is handled when its transmission would be complete
+and its reply is sent when the modelled bus has carried it, so the cycle
+rate a host achieves is one a real 500 kbit/s or 1 Mbit/s PowerCube bus
+could carry.
 """
 from __future__ import annotations
 
@@ -34,15 +34,10 @@ from collections import Counter
 
 import can
 
-from arm_bridge import codec as c
-from arm_bridge.canbus import frame_bits
+from powercube import codec as c
+from powercube import ids
+from powercube.canbus import frame_bits
 from rigcommon.realtime import raise_this_thread
-
-
-def is_host_frame(arbitration_id: int) -> bool:
-    return (arbitration_id == c.ID_ALL
-            or c.ID_GET + c.MIN_MODULE <= arbitration_id <= c.ID_GET + c.MAX_MODULE
-            or c.ID_SET + c.MIN_MODULE <= arbitration_id <= c.ID_SET + c.MAX_MODULE)
 
 
 class ModuleBus:
@@ -107,22 +102,23 @@ class ModuleBus:
         if msg.is_error_frame or msg.is_remote_frame:
             self.ignored += 1
             return 0
-        if not is_host_frame(msg.arbitration_id):
-            if c.ID_ACK + c.MIN_MODULE <= msg.arbitration_id <= c.ID_ACK + c.MAX_MODULE:
-                self.ignored += 1
-            else:
-                self.foreign_id += 1
+        kind = ids.kind_of(msg.arbitration_id)
+        if kind is ids.IdKind.REPLY:
+            self.ignored += 1
+            return 0
+        if kind is ids.IdKind.FOREIGN:
+            self.foreign_id += 1
             return 0
         now = self.clock()
         ready = self._occupy(now, msg.dlc)
-        if msg.arbitration_id == c.ID_ALL:
+        if kind is ids.IdKind.BROADCAST:
             try:
                 c.decode_request(msg)
             except c.DecodeError as exc:
                 return self._malformed(exc)
             targets = list(self.modules.values())
         else:
-            mid = msg.arbitration_id & 0x1F
+            mid = ids.module_of(msg.arbitration_id)
             if mid not in self.modules:
                 self.foreign_module += 1
                 return 0

@@ -2,7 +2,7 @@
 
 The protocol side is `handle(msg, now) -> replies`; the physics side reads
 `drive` (what the joint should do) and feeds back the measured joint with
-`update(now, position, velocity[, current])`. Frames use arm_bridge.codec,
+`update(now, position, velocity[, current])`. Frames use powercube.codec,
 the one definition of the protocol shared with the bridge.
 
 Physics contract (call order per physics step):
@@ -38,7 +38,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from arm_bridge import codec as c
+from powercube import codec as c
+from powercube import ids
 
 _ERROR_BITS = (c.ST_ERROR | c.ST_HALTED | c.ST_COMM_ERROR | c.ST_BEYOND_SOFT | c.ST_CURLIMIT
                | c.STATE_BITS["TOW_ERROR"])
@@ -220,11 +221,10 @@ class EmulatedModule:
     def handle(self, msg, now: float) -> list:
         """Replies (can.Message) to one host frame; [] if not addressed to this module.
 
-        Raises arm_bridge.codec.DecodeError for a malformed frame addressed here
+        Raises powercube.codec.DecodeError for a malformed frame addressed here
         (or a malformed broadcast).
         """
-        fid = msg.arbitration_id
-        if fid not in (c.ID_ALL, c.ID_SET + self.module_id, c.ID_GET + self.module_id):
+        if not ids.addressed_to(msg.arbitration_id, self.module_id):
             return []
         req = c.decode_request(msg)
         self.handled += 1

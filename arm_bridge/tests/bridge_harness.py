@@ -15,10 +15,10 @@ import can
 import lcm
 
 import rig
-from arm_bridge import codec as c
 from arm_bridge.bridge import Bridge
-from arm_bridge.canbus import enlarge_receive_buffer
 from arm_bridge.safety import Settings
+from powercube import codec as c
+from powercube.canbus import enlarge_receive_buffer
 from rigcommon import realtime
 from rigcommon.config import channel, load_rig, process_config
 from sim_arm.module_bus import ModuleBus

@@ -5,7 +5,7 @@ import time
 import pytest
 
 import rig
-from arm_bridge import codec as c
+from powercube import codec as c
 from arm_bridge.driver import StartupError
 from rigcommon.config import load_rig
 from sim_arm.powercube_module import EmulatedModule

@@ -10,8 +10,8 @@ import can
 import lcm
 
 import rig
-from arm_bridge import codec as c
-from arm_bridge.canbus import enlarge_receive_buffer
+from powercube import codec as c
+from powercube.canbus import enlarge_receive_buffer
 from rigcommon.config import channel, load_rig
 from sim_arm.module_bus import ModuleBus
 from sim_arm.powercube_module import EmulatedModule

@@ -6,13 +6,15 @@ import time
 import can
 import pytest
 
-from arm_bridge import codec as c
-from arm_bridge.canbus import enlarge_receive_buffer, frame_bits
+from powercube import codec as c
+from powercube import ids
+from powercube.canbus import enlarge_receive_buffer, frame_bits
 from rigcommon.config import load_rig
 from sim_arm.module_bus import ModuleBus
 from sim_arm.powercube_module import EmulatedModule
 
 GROUP = "239.74.163.2"
+UNKNOWN_COMMAND, UNKNOWN_PARAM = 0x44, 0x99    # in no table of powercube-protocol.md §3, §5
 
 
 def udp_bus(port):
@@ -51,11 +53,10 @@ class Client:
     def ask(self, frame, timeout=1.0):
         self.bus.send(frame.to_message())
         req = c.decode_request(frame)
-        want_id, echo = c.reply_for(req)
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             msg = self.bus.recv(timeout=max(0.0, end - time.monotonic()))
-            if msg is not None and msg.arbitration_id == want_id and tuple(msg.data[:len(echo)]) == echo:
+            if msg is not None and c.answers(msg, req):
                 return msg
         raise AssertionError(f"no reply to {frame.hex()}")
 
@@ -137,10 +138,11 @@ def test_malformed_frames_are_counted_and_not_answered():
     rig = load_rig("vertical2")
     mbus = ModuleBus(server, [EmulatedModule(j) for j in rig.joints])
     try:
-        client.send(c.Frame(0x0E1, bytes.fromhex("0B 11 00")).to_message())
-        client.send(c.Frame(0x0C2, bytes.fromhex("0A 99")).to_message())
-        client.send(c.Frame(0x0E9, bytes.fromhex("00")).to_message())    # no module 9 here
-        client.send(c.Frame(0x100, bytes.fromhex("44")).to_message())
+        unknown_param = bytes([c.CMD_GET_PARAM, UNKNOWN_PARAM])
+        client.send(c.Frame(ids.set_id(1), bytes([c.CMD_SET_MOTION, c.FVEL_EXT, 0])).to_message())
+        client.send(c.Frame(ids.get_id(2), unknown_param).to_message())
+        client.send(c.reset(9).to_message())                                # no module 9 here
+        client.send(c.Frame(ids.ID_ALL, bytes([UNKNOWN_COMMAND])).to_message())
         client.send(c.get_param(2, c.P_STATE).to_message())
         end = time.monotonic() + 2.0
         while mbus.rx < 1 and time.monotonic() < end:
@@ -148,7 +150,7 @@ def test_malformed_frames_are_counted_and_not_answered():
         assert mbus.malformed == {"WrongDlc": 1, "BadPayload": 2}
         assert mbus.rx == 1 and mbus.tx == 1
         assert mbus.foreign_module == 1   # module 9
-        assert "0A 99" in mbus.last_error or "0x44" in mbus.last_error
+        assert unknown_param.hex(" ").upper() in mbus.last_error or f"0x{UNKNOWN_COMMAND:02X}" in mbus.last_error
     finally:
         server.shutdown()
         client.shutdown()
@@ -187,7 +189,7 @@ def test_bandwidth_model_spaces_replies_as_the_wire_would():
         while got < 7:
             msg = client.recv(timeout=1.0)
             assert msg is not None
-            got += c.ID_ACK < msg.arbitration_id < c.ID_GET
+            got += ids.is_reply_id(msg.arbitration_id)
     finally:
         server.shutdown()
         client.shutdown()

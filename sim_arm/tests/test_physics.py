@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from arm_bridge import codec as c
+from powercube import codec as c
 from sim_arm import vertical2_dynamics as dyn
 from sim_arm.simulator import SimSettings, Simulator
 from sim_arm.world import TORQUE, World

@@ -1,10 +1,12 @@
 """The emulated PowerCube module as a state machine: frames in, frames out,
 with a tiny integrator standing in for the joint (position += v·dt)."""
 import math
+import struct
 
 import pytest
 
-from arm_bridge import codec as c
+from powercube import codec as c
+from powercube import ids
 from rigcommon.config import Joint
 from sim_arm.powercube_module import EmulatedModule
 
@@ -89,7 +91,7 @@ def test_set_param_changes_limit_and_refuses_read_only_or_invalid():
     r.run(0.2)
     assert r.m.drive.velocity == pytest.approx(0.25)
     assert r.send(c.set_param(3, c.P_MAX_VEL, -1.0)) == []
-    read_only = c.Frame(0x0E3, bytes([c.CMD_SET_PARAM, c.P_POSITION]) + c.pack_param(c.P_POSITION, 0.5))
+    read_only = c.Frame(ids.set_id(3), bytes([c.CMD_SET_PARAM, c.P_POSITION]) + c.pack_param(c.P_POSITION, 0.5))
     assert r.send(read_only) == []
     assert r.send(c.get_param(3, c.P_MAX_VEL))[0].value == pytest.approx(0.25)
 
@@ -223,7 +225,8 @@ def test_sync_motion_waits_for_start():
 def test_malformed_frame_raises_decode_error():
     r = Rig()
     with pytest.raises(c.WrongDlc):
-        r.m.handle(c.Frame(0x0E3, bytes.fromhex("0B 11 00")).to_message(), 0.0)
+        r.m.handle(c.Frame(ids.set_id(3), bytes([c.CMD_SET_MOTION, c.FVEL_EXT, 0])).to_message(), 0.0)
     with pytest.raises(c.BadPayload):
-        r.m.handle(c.Frame(0x0E3, bytes.fromhex("0B 11 00 00 C0 7F")).to_message(), 0.0)
+        nan = bytes([c.CMD_SET_MOTION, c.FVEL_EXT]) + struct.pack("<f", math.nan)
+        r.m.handle(c.Frame(ids.set_id(3), nan).to_message(), 0.0)
     assert not math.isnan(r.m.drive.velocity)

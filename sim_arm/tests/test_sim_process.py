@@ -1,10 +1,9 @@
 """The sim_arm process (inside tools/isolate): images reach an LCM subscriber
-at the configured rate, and a client speaking raw python-can frames resets,
-queries and moves every joint through it."""
+at the configured rate, and a client speaking plain python-can frames (built
+and read by powercube.codec) resets, queries and moves every joint through it."""
 import os
 import select
 import signal
-import struct
 import subprocess
 import sys
 import time
@@ -16,13 +15,14 @@ import numpy as np
 import pytest
 
 import rig as rigtypes
+from powercube import codec as c
 from rigcommon.config import load_rig
 from sim_arm.simulator import SimSettings, initial_joints
 from rigcommon.config import process_config
 
 CAN_GROUP = "239.74.163.2"
 LCM_URL = "udpm://239.255.76.67:7741?ttl=0&recv_buf_size=2097152"
-HOME_OK, HALTED, ERROR, MOTION = 0x02, 0x04, 0x01, 0x800
+HOME_OK, HALTED, ERROR, MOTION = c.ST_HOME_OK, c.ST_HALTED, c.ST_ERROR, c.ST_MOTION
 
 
 class Listener:
@@ -137,33 +137,30 @@ def test_images_and_truth_reach_lcm_at_the_configured_rate(sim_process):
 
 
 class RawClient:
-    """Hand-built PowerCube frames (bytes as in powercube-protocol.md) on python-can."""
+    """PowerCube frames on a plain python-can bus: no driver, no retries, one
+    request at a time, its reply decoded (and its echo checked) by the codec."""
 
     def __init__(self):
         self.bus = can.Bus(interface="udp_multicast", channel=CAN_GROUP, fd=False)
 
-    def request(self, arbitration_id, data, reply_id, timeout=1.0):
-        self.bus.send(can.Message(arbitration_id=arbitration_id, data=bytes(data), is_extended_id=False))
+    def request(self, frame, timeout=1.0):
+        req = c.decode_request(frame)
+        self.bus.send(frame.to_message())
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             msg = self.bus.recv(timeout=max(0.0, end - time.monotonic()))
-            if msg is not None and msg.arbitration_id == reply_id:
-                return bytes(msg.data)
-        raise AssertionError(f"no reply on 0x{reply_id:03X} to 0x{arbitration_id:03X} {bytes(data).hex(' ')}")
+            if msg is not None and c.answers(msg, req):
+                return c.decode_reply(msg, expect=req)
+        raise AssertionError(f"no reply to {frame.hex()}")
 
-    def command(self, mid, cmd):
-        reply = self.request(0x0E0 + mid, [cmd], 0x0A0 + mid)
-        assert reply == bytes([cmd])
+    def command(self, frame):
+        assert isinstance(self.request(frame), c.CommandAck)
 
-    def get(self, mid, pid, fmt):
-        reply = self.request(0x0C0 + mid, [0x0A, pid], 0x0A0 + mid)
-        assert reply[:2] == bytes([0x0A, pid]) and len(reply) == 2 + struct.calcsize(fmt)
-        return struct.unpack(fmt, reply[2:])
+    def get(self, mid, pid):
+        return self.request(c.get_param(mid, pid)).value
 
-    def motion(self, mid, motion_id, value):
-        reply = self.request(0x0E0 + mid, bytes([0x0B, motion_id]) + struct.pack("<f", value), 0x0A0 + mid)
-        assert reply[:2] == bytes([0x0B, motion_id])
-        return reply
+    def motion(self, mid, motion_id, value) -> c.MotionAck:
+        return self.request(c.set_motion(mid, motion_id, value))
 
     def close(self):
         self.bus.shutdown()
@@ -177,56 +174,56 @@ def test_raw_can_client_resets_queries_and_moves_every_joint(sim_process):
     try:
         ids = [j.module_id for j in rig.joints]
         for mid in ids:
-            client.command(mid, 0x00)                                  # Reset
-            (state,) = client.get(mid, 0x27, "<I")
+            client.command(c.reset(mid))
+            state = client.get(mid, c.P_STATE)
             assert not state & (ERROR | HALTED) and not state & HOME_OK  # powered up, not homed
-            (serial,) = client.get(mid, 0x1A, "<I")
-            (version,) = client.get(mid, 0x1D, "<H")
+            serial = client.get(mid, c.P_SERIAL)
+            version = client.get(mid, c.P_VERSION)
             assert serial > 0 and version > 0
-            (vmax,) = client.get(mid, 0x48, "<f")
+            vmax = client.get(mid, c.P_MAX_VEL)
             assert vmax == pytest.approx(rig.joints[ids.index(mid)].max_velocity, rel=1e-6)
             # Not homed: a velocity command is acknowledged but refused (NOT_OK in the short state).
-            reply = client.motion(mid, 0x11, 0.2)
-            assert len(reply) == 8 and reply[6] & 0x01
-            client.command(mid, 0x01)                                  # Home
+            reply = client.motion(mid, c.FVEL_EXT, 0.2)
+            assert reply.short_state & c.SS_NOT_OK
+            client.command(c.home(mid))
         time.sleep(0.3)
         for k, mid in enumerate(ids):
-            (state,) = client.get(mid, 0x27, "<I")
+            state = client.get(mid, c.P_STATE)
             assert state & HOME_OK and not state & (ERROR | HALTED)
-            (pos,) = client.get(mid, 0x3C, "<f")
+            pos = client.get(mid, c.P_POSITION)
             assert pos == pytest.approx(q0[k], abs=2e-3)
         # Velocity: every joint at +0.2 rad/s for 0.5 s (extended ack: position, short state, DIO)
         for mid in ids:
-            reply = client.motion(mid, 0x11, 0.2)
-            assert len(reply) == 8 and not reply[6] & 0x01
+            reply = client.motion(mid, c.FVEL_EXT, 0.2)
+            assert reply.position is not None and not reply.short_state & c.SS_NOT_OK
         time.sleep(0.5)
         for mid in ids:
-            (vel,) = client.get(mid, 0x41, "<f")
+            vel = client.get(mid, c.P_VELOCITY)
             assert vel == pytest.approx(0.2, abs=0.02)
-            (state,) = client.get(mid, 0x27, "<I")
+            state = client.get(mid, c.P_STATE)
             assert state & MOTION
         for mid in ids:
-            client.motion(mid, 0x07, 0.0)                               # plain FVEL: ack 0B 07 ..
+            assert client.motion(mid, c.FVEL, 0.0).position is None    # plain FVEL: plain ack
         time.sleep(0.2)
         moved = []
         for k, mid in enumerate(ids):
-            pos, short_state, dio = client.get(mid, 0x62, "<fBB")
-            moved.append(pos - q0[k])
-            assert not short_state & 0x10                               # MOTION over
+            psd = client.get(mid, c.P_POS_STATE_DIO)
+            moved.append(psd.position - q0[k])
+            assert not psd.short_state & c.SS_MOTION                   # MOTION over
         assert all(0.05 < m < 0.2 for m in moved), moved
         # Ramp to a position: every joint back to its start
         for k, mid in enumerate(ids):
-            client.motion(mid, 0x04, float(q0[k]))
+            client.motion(mid, c.FRAMP, float(q0[k]))
         time.sleep(1.0)
         for k, mid in enumerate(ids):
-            (pos,) = client.get(mid, 0x3C, "<f")
+            pos = client.get(mid, c.P_POSITION)
             assert pos == pytest.approx(q0[k], abs=3e-3)
         # Halt blocks motion until Reset
-        client.command(ids[0], 0x02)
-        (state,) = client.get(ids[0], 0x27, "<I")
+        client.command(c.halt(ids[0]))
+        state = client.get(ids[0], c.P_STATE)
         assert state & HALTED
-        reply = client.motion(ids[0], 0x11, 0.2)
-        assert reply[6] & 0x01
+        reply = client.motion(ids[0], c.FVEL_EXT, 0.2)
+        assert reply.short_state & c.SS_NOT_OK
     finally:
         client.close()
     # The truth on LCM saw the arm where the modules report it

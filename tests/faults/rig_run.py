@@ -118,7 +118,7 @@ def motion_frames_after(can_log: Path, since: float) -> tuple[list[float], list[
     """Epoch times of the bridge's motion commands and of its HALT frames after `since`, from can.log."""
     import can
 
-    from arm_bridge import codec as c
+    from powercube import codec as c
     motions, halts = [], []
     for msg in can.LogReader(str(can_log)):
         if msg.timestamp <= since or msg.is_rx:

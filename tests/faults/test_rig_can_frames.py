@@ -14,8 +14,9 @@ import time
 from collections import Counter
 
 import rig
-from arm_bridge import codec as c
-from arm_bridge.canbus import bus_settings, open_bus
+from powercube import codec as c
+from powercube import ids
+from powercube.canbus import bus_settings, open_bus
 from rigcommon.config import load_rig
 
 from .udp import drops
@@ -26,10 +27,21 @@ CAN_PORT = 43113                  # python-can udp_multicast's default port
 S = rig.joint_status_t
 CATEGORIES = ("wrong DLC", "unknown command", "wrong echo", "wrong module id", "garbage id")
 OURS = [j.module_id for j in load_rig("powercube7").joints]
-OTHERS = [m for m in range(c.MIN_MODULE, c.MAX_MODULE + 1) if m not in OURS]
+OTHERS = [m for m in ids.MODULE_IDS if m not in OURS]
 # Replies the bridge never asks for while running (no startup parameter either): wrong echoes.
-UNASKED = ([bytes([c.CMD_GET_PARAM, p]) for p in (0x3C, 0x4E, 0x4F, 0x50, 0x01)]          # + f32
-           + [bytes([c.CMD_GET_PARAM, p]) for p in (0x58, 0x26, 0x39)])                   # + u32
+UNASKED = ([bytes([c.CMD_GET_PARAM, p]) for p in (c.P_POSITION, c.P_TARGET_POS, c.P_RAMP_VEL,
+                                                  c.P_RAMP_ACC, c.P_GEAR_RATIO)]             # + f32
+           + [bytes([c.CMD_GET_PARAM, p]) for p in (c.P_SETUP, c.P_DIO, c.P_CONFIG)])       # + u32
+# Replies the bridge does ask for, well-formed: their echo with another DLC is a wrong DLC.
+WELL_FORMED = [c.ack_get(1, c.P_STATE, 0), c.ack_get(1, c.P_VELOCITY, 0.0), c.ack_get(1, c.P_CURRENT, 0.0),
+               c.ack_get(1, c.P_POS_STATE_DIO, (0.0, 0, 0)), c.ack_motion(1, c.FVEL_EXT, 0.0),
+               c.ack_motion(1, c.FRAMP_EXT, 0.0), c.ack_motion(1, c.FCUR_EXT, 0.0), c.ack_set(1, c.P_MIN_POS)]
+# Bytes that are no command, parameter or motion of the subset (0x03, 0x0C: libm5api / RobWork only).
+UNKNOWN_REPLY_COMMANDS = (0x03, 0x05, 0x0C, 0x44, 0x55, 0xFF)
+UNKNOWN_REQUEST_COMMANDS = (0x03, 0x05, 0x0C, 0x55)
+UNKNOWN_BROADCAST, UNKNOWN_PARAM, UNKNOWN_MOTION = 0x44, 0x99, 0x33
+assert not set(UNKNOWN_REPLY_COMMANDS + UNKNOWN_REQUEST_COMMANDS) & set(c.COMMAND_NAMES)
+assert UNKNOWN_PARAM not in c.PARAMS and UNKNOWN_MOTION not in c.MOTION_KIND
 
 
 def f32(rng) -> bytes:
@@ -37,48 +49,49 @@ def f32(rng) -> bytes:
 
 
 def reply_frames(rng, category: str) -> c.Frame:
-    """A frame on a reply id (0x0A1..0x0BF): for the bridge."""
+    """A frame on a reply id: for the bridge."""
     mid = rng.choice(OURS)
     if category == "wrong DLC":
-        echo, size = rng.choice([(b"\x0a\x27", 6), (b"\x0a\x41", 6), (b"\x0a\x4d", 6), (b"\x0a\x62", 8),
-                                 (b"\x0b\x11", 8), (b"\x0b\x0e", 8), (b"\x0b\x12", 8), (b"\x08\x45", 2)])
-        dlc = rng.choice([n for n in range(len(echo), 9) if n != size])
+        echo, size = rng.choice([(f.data[:2], f.dlc) for f in WELL_FORMED])
+        dlc = rng.choice([n for n in range(len(echo), c.MAX_DLC + 1) if n != size])
         data = echo + rng.randbytes(dlc - len(echo))
     elif category == "unknown command":
-        data = rng.choice([bytes([rng.choice([0x03, 0x05, 0x0C, 0x44, 0x55, 0xFF])]) + rng.randbytes(rng.randint(1, 7)),
-                           b"\x0a\x99" + rng.randbytes(4), b"\x0b\x33" + rng.randbytes(6)])
+        data = rng.choice([bytes([rng.choice(UNKNOWN_REPLY_COMMANDS)]) + rng.randbytes(rng.randint(1, 7)),
+                           bytes([c.CMD_GET_PARAM, UNKNOWN_PARAM]) + rng.randbytes(4),
+                           bytes([c.CMD_SET_MOTION, UNKNOWN_MOTION]) + rng.randbytes(6)])
     elif category == "wrong echo":
         data = rng.choice([rng.choice(UNASKED[:5]) + f32(rng), rng.choice(UNASKED[5:]) + rng.randbytes(4),
                            bytes([c.CMD_SET_PARAM, rng.choice(list(c.PARAMS))]),
-                           bytes([c.CMD_SET_MOTION, rng.choice([c.FRAMP, c.FSTEP, c.FVEL, c.FCUR]), 0x64]),
+                           bytes([c.CMD_SET_MOTION, rng.choice([c.FRAMP, c.FSTEP, c.FVEL, c.FCUR]),
+                                  c.SIMPLE_MOTION_ACK_TAIL]),
                            bytes([c.CMD_SET_MOTION, c.FSTEP_EXT]) + f32(rng) + b"\x00\x00"])
     else:  # wrong module id: a well-formed reply from a module that is not ours
         mid = rng.choice(OTHERS)
-        data = bytes([c.CMD_GET_PARAM, c.P_STATE]) + struct.pack("<I", c.ST_HOME_OK)
-    return c.Frame(c.ID_ACK + mid, data)
+        data = c.ack_get(mid, c.P_STATE, c.ST_HOME_OK).data
+    return c.Frame(ids.reply_id(mid), data)
 
 
 def host_frames(rng, category: str) -> c.Frame:
     """A frame on a host→module id: for the emulated modules."""
     mid = rng.choice(OURS)
     if category == "wrong DLC":
-        return rng.choice([c.Frame(c.ID_GET + mid, bytes([c.CMD_GET_PARAM, c.P_STATE]) + rng.randbytes(rng.randint(1, 6))),
-                           c.Frame(c.ID_SET + mid, bytes([c.CMD_SET_MOTION, c.FVEL_EXT]) + rng.randbytes(rng.choice([0, 1, 2, 3, 5, 6]))),
-                           c.Frame(c.ID_ALL, bytes([c.CMD_WATCHDOG, 0]) + rng.randbytes(rng.randint(1, 6)))])
+        return rng.choice([c.Frame(ids.get_id(mid), bytes([c.CMD_GET_PARAM, c.P_STATE]) + rng.randbytes(rng.randint(1, 6))),
+                           c.Frame(ids.set_id(mid), bytes([c.CMD_SET_MOTION, c.FVEL_EXT]) + rng.randbytes(rng.choice([0, 1, 2, 3, 5, 6]))),
+                           c.Frame(ids.ID_ALL, bytes([c.CMD_WATCHDOG, 0]) + rng.randbytes(rng.randint(1, 6)))])
     if category == "unknown command":
         nan = struct.pack("<f", math.nan)
-        return rng.choice([c.Frame(c.ID_SET + mid, bytes([rng.choice([0x03, 0x05, 0x0C, 0x55])]) + rng.randbytes(3)),
-                           c.Frame(c.ID_GET + mid, b"\x0a\x99"), c.Frame(c.ID_ALL, b"\x44"),
-                           c.Frame(c.ID_SET + mid, bytes([c.CMD_SET_MOTION, c.FVEL_EXT]) + nan)])
+        return rng.choice([c.Frame(ids.set_id(mid), bytes([rng.choice(UNKNOWN_REQUEST_COMMANDS)]) + rng.randbytes(3)),
+                           c.Frame(ids.get_id(mid), bytes([c.CMD_GET_PARAM, UNKNOWN_PARAM])),
+                           c.Frame(ids.ID_ALL, bytes([UNKNOWN_BROADCAST])),
+                           c.Frame(ids.set_id(mid), bytes([c.CMD_SET_MOTION, c.FVEL_EXT]) + nan)])
     # wrong module id: a well-formed request to a module that is not on the bus
-    return c.Frame(c.ID_GET + rng.choice(OTHERS), bytes([c.CMD_GET_PARAM, c.P_STATE]))
+    return c.get_param(rng.choice(OTHERS), c.P_STATE)
 
 
 def garbage(rng) -> c.Frame:
     while True:
-        fid = rng.randrange(0x800)
-        if not (c.ID_ACK + 1 <= fid <= c.ID_ACK + 31 or c.ID_GET + 1 <= fid <= c.ID_GET + 31
-                or c.ID_SET + 1 <= fid <= c.ID_SET + 31 or fid == c.ID_ALL):
+        fid = rng.randrange(len(ids.STANDARD_IDS))
+        if ids.is_foreign_id(fid):
             return c.Frame(fid, rng.randbytes(rng.randint(0, 8)))
 
 
@@ -91,7 +104,8 @@ def bridge_class(f: c.Frame) -> str:
 
 
 def sim_class(f: c.Frame) -> str:
-    if f.arbitration_id != c.ID_ALL and f.arbitration_id & 0x1F not in OURS:
+    mid = ids.module_of(f.arbitration_id)
+    if mid is not None and mid not in OURS:
         return "can_foreign_module"
     try:
         c.decode_request(f)

@@ -12,10 +12,9 @@ import time
 import numpy as np
 
 import rig
+from powercube import codec as c
 from rig_processes import Bus, started, wait_accepting
 from rigcommon.config import load_rig, process_config
-
-from arm_bridge import codec as c
 
 BUSY = "import time\nend = time.monotonic() + 60\nwhile time.monotonic() < end:\n    pass\n"
 

@@ -1,7 +1,8 @@
 """PowerCube (M5) CAN frame codec: the subset of powercube-protocol.md §0.
 
-Pure code, no I/O. One definition of identifiers, layouts and bit meanings,
-shared by arm_bridge (host side) and sim_arm's emulated modules (module side).
+Pure code, no I/O. One definition of layouts and bit meanings (identifiers:
+`powercube.ids`), shared by arm_bridge (host side), sim_arm's emulated
+modules (module side), the benches, the tests and the CAN-log tools.
 
 Frames are `Frame(arbitration_id, data)`; `decode_*` also accept a
 `can.Message` (anything with `.arbitration_id` and `.data`). Every decoder
@@ -24,13 +25,11 @@ import struct
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Union
 
-# ---------------------------------------------------------------- identifiers
-ID_SET = 0x0E0      # host→module: commands, set-param, motion (+ module id)
-ID_GET = 0x0C0      # host→module: get-param (+ module id)
-ID_ACK = 0x0A0      # module→host: every reply (+ module id)
-ID_ALL = 0x100      # host→all modules, no reply
-MIN_MODULE, MAX_MODULE = 1, 31
+from . import ids
 
+MAX_DLC = 8         # classic CAN: at most 8 data bytes a frame
+
+# ---------------------------------------------------------------- commands
 CMD_RESET = 0x00
 CMD_HOME = 0x01
 CMD_HALT = 0x02
@@ -223,11 +222,6 @@ class BadPayload(DecodeError):
     pass
 
 
-def _check_module(module_id: int) -> None:
-    if not MIN_MODULE <= module_id <= MAX_MODULE:
-        raise ValueError(f"module id {module_id} outside {MIN_MODULE}..{MAX_MODULE}")
-
-
 def _f32(value: float) -> bytes:
     return struct.pack(_F32, value)
 
@@ -257,24 +251,21 @@ def unpack_param(pid: int, payload: bytes):
 
 # ---------------------------------------------------------------- host → module encoders
 def reset(module_id: int) -> Frame:
-    _check_module(module_id)
-    return Frame(ID_SET + module_id, bytes([CMD_RESET]))
+    return Frame(ids.set_id(module_id), bytes([CMD_RESET]))
 
 
 def home(module_id: int) -> Frame:
-    _check_module(module_id)
-    return Frame(ID_SET + module_id, bytes([CMD_HOME]))
+    return Frame(ids.set_id(module_id), bytes([CMD_HOME]))
 
 
 def halt(module_id: int) -> Frame:
-    _check_module(module_id)
-    return Frame(ID_SET + module_id, bytes([CMD_HALT]))
+    return Frame(ids.set_id(module_id), bytes([CMD_HALT]))
 
 
 def broadcast(command: int) -> Frame:
     if command not in BROADCAST_COMMANDS:
         raise ValueError(f"command 0x{command:02X} is not a broadcast command")
-    return Frame(ID_ALL, bytes([command]))
+    return Frame(ids.ID_ALL, bytes([command]))
 
 
 def watchdog_refresh() -> Frame:
@@ -290,22 +281,22 @@ def halt_all() -> Frame:
 
 
 def get_param(module_id: int, pid: int) -> Frame:
-    _check_module(module_id)
+    fid = ids.get_id(module_id)
     if pid not in PARAMS:
         raise ValueError(f"parameter 0x{pid:02X} is not in the rig's subset")
-    return Frame(ID_GET + module_id, bytes([CMD_GET_PARAM, pid]))
+    return Frame(fid, bytes([CMD_GET_PARAM, pid]))
 
 
 def set_param(module_id: int, pid: int, value: Any) -> Frame:
-    _check_module(module_id)
+    fid = ids.set_id(module_id)
     if pid not in PARAMS or not PARAMS[pid][2]:
         raise ValueError(f"parameter 0x{pid:02X} is not writable")
-    return Frame(ID_SET + module_id, bytes([CMD_SET_PARAM, pid]) + pack_param(pid, value))
+    return Frame(fid, bytes([CMD_SET_PARAM, pid]) + pack_param(pid, value))
 
 
 def set_motion(module_id: int, motion: int, value: float, time_ms: int | None = None) -> Frame:
     """FRAMP/FVEL/FCUR (f32 value) or FSTEP (f32 position + u16 time in ms)."""
-    _check_module(module_id)
+    fid = ids.set_id(module_id)
     if motion not in MOTION_KIND:
         raise ValueError(f"motion 0x{motion:02X} is not in the rig's subset")
     if not math.isfinite(value):
@@ -317,33 +308,29 @@ def set_motion(module_id: int, motion: int, value: float, time_ms: int | None = 
         payload += struct.pack(_U16, time_ms)
     elif time_ms is not None:
         raise ValueError("only FSTEP takes a time")
-    return Frame(ID_SET + module_id, bytes([CMD_SET_MOTION, motion]) + payload)
+    return Frame(fid, bytes([CMD_SET_MOTION, motion]) + payload)
 
 
 # ---------------------------------------------------------------- module → host encoders
 def ack_command(module_id: int, command: int) -> Frame:
-    _check_module(module_id)
-    return Frame(ID_ACK + module_id, bytes([command]))
+    return Frame(ids.reply_id(module_id), bytes([command]))
 
 
 def ack_get(module_id: int, pid: int, value: Any) -> Frame:
-    _check_module(module_id)
-    return Frame(ID_ACK + module_id, bytes([CMD_GET_PARAM, pid]) + pack_param(pid, value))
+    return Frame(ids.reply_id(module_id), bytes([CMD_GET_PARAM, pid]) + pack_param(pid, value))
 
 
 def ack_set(module_id: int, pid: int) -> Frame:
-    _check_module(module_id)
-    return Frame(ID_ACK + module_id, bytes([CMD_SET_PARAM, pid]))
+    return Frame(ids.reply_id(module_id), bytes([CMD_SET_PARAM, pid]))
 
 
 def ack_motion(module_id: int, motion: int, position: float | None = None,
                short_state: int = 0, dio: int = 0) -> Frame:
     """Extended ids get `0B mid <f32 pos> <short state> <dio>`, plain ids `0B mid 64`."""
-    _check_module(module_id)
+    fid = ids.reply_id(module_id)
     if motion in EXTENDED_MOTIONS:
-        return Frame(ID_ACK + module_id, bytes([CMD_SET_MOTION, motion])
-                     + struct.pack("<fBB", position, short_state, dio))
-    return Frame(ID_ACK + module_id, bytes([CMD_SET_MOTION, motion, SIMPLE_MOTION_ACK_TAIL]))
+        return Frame(fid, bytes([CMD_SET_MOTION, motion]) + struct.pack("<fBB", position, short_state, dio))
+    return Frame(fid, bytes([CMD_SET_MOTION, motion, SIMPLE_MOTION_ACK_TAIL]))
 
 
 # ---------------------------------------------------------------- decoded results
@@ -440,32 +427,32 @@ def _finite(frame: Frame, value: float, what: str) -> float:
 
 
 def decode_request(msg: Any) -> Request:
-    """A host→module frame (0x0E0+id, 0x0C0+id, 0x100) as a typed request."""
+    """A host→module frame (set, get or broadcast id) as a typed request."""
     frame = as_frame(msg)
     fid = frame.arbitration_id
     if frame.dlc == 0:
         raise WrongDlc(f"{frame.hex()}: empty frame")
     cmd = frame.data[0]
-    if fid == ID_ALL:
+    kind = ids.kind_of(fid)
+    if kind is ids.IdKind.BROADCAST:
         if cmd not in BROADCAST_COMMANDS:
             raise BadPayload(f"{frame.hex()}: command 0x{cmd:02X} is not a broadcast command")
         _need_dlc(frame, (1, 2), "a broadcast")
         if frame.dlc == 2 and frame.data[1] != 0:
             raise BadPayload(f"{frame.hex()}: broadcast second byte must be 0")
         return Command(None, cmd)
-    if ID_GET + MIN_MODULE <= fid <= ID_GET + MAX_MODULE:
-        mid = fid - ID_GET
+    mid = ids.module_of(fid)
+    if kind is ids.IdKind.GET:
         if cmd != CMD_GET_PARAM:
-            raise BadPayload(f"{frame.hex()}: get-param id carries command 0x{cmd:02X}, not 0x0A")
+            raise BadPayload(f"{frame.hex()}: get-param id carries command 0x{cmd:02X}, "
+                             f"not 0x{CMD_GET_PARAM:02X}")
         _need_dlc(frame, (2,), "get-param")
         pid = frame.data[1]
         if pid not in PARAMS:
             raise BadPayload(f"{frame.hex()}: unknown parameter 0x{pid:02X}")
         return GetParam(mid, pid)
-    if not ID_SET + MIN_MODULE <= fid <= ID_SET + MAX_MODULE:
-        raise WrongId(f"{frame.hex()}: id 0x{fid:03X} is not a host→module id "
-                      f"(0x0C1..0x0DF, 0x0E1..0x0FF, 0x100)")
-    mid = fid - ID_SET
+    if kind is not ids.IdKind.SET:
+        raise WrongId(f"{frame.hex()}: id 0x{fid:03X} is not a host→module id ({ids.HOST_IDS})")
     if cmd in SIMPLE_COMMANDS:
         _need_dlc(frame, (1, 2), COMMAND_NAMES[cmd])
         return Command(mid, cmd)
@@ -500,7 +487,7 @@ def decode_request(msg: Any) -> Request:
 
 
 def decode_reply(msg: Any, module_id: int | None = None, expect: Request | None = None) -> Reply:
-    """A module→host frame (0x0A0+id) as a typed reply.
+    """A module→host frame (a reply id) as a typed reply.
 
     `module_id`: the module that must have sent it (else WrongId). `expect`:
     the request it answers; its command/parameter/motion must be echoed
@@ -508,9 +495,9 @@ def decode_reply(msg: Any, module_id: int | None = None, expect: Request | None 
     """
     frame = as_frame(msg)
     fid = frame.arbitration_id
-    if not ID_ACK + MIN_MODULE <= fid <= ID_ACK + MAX_MODULE:
-        raise WrongId(f"{frame.hex()}: id 0x{fid:03X} is not a reply id (0x0A1..0x0BF)")
-    mid = fid - ID_ACK
+    if not ids.is_reply_id(fid):
+        raise WrongId(f"{frame.hex()}: id 0x{fid:03X} is not a reply id ({ids.REPLY_IDS})")
+    mid = ids.module_of(fid)
     if module_id is None and expect is not None:
         module_id = expect.module_id
     if module_id is not None and mid != module_id:
@@ -551,29 +538,41 @@ def decode_reply(msg: Any, module_id: int | None = None, expect: Request | None 
     raise BadPayload(f"{frame.hex()}: unknown reply command 0x{cmd:02X}")
 
 
-def _check_echo(frame: Frame, expect: Request) -> None:
-    if isinstance(expect, Command):
-        want = (expect.command,)
-    elif isinstance(expect, GetParam):
-        want = (CMD_GET_PARAM, expect.param)
-    elif isinstance(expect, SetParam):
-        want = (CMD_SET_PARAM, expect.param)
-    else:
-        want = (CMD_SET_MOTION, expect.motion)
-    got = tuple(frame.data[:len(want)])
-    if got != want:
-        raise WrongEcho(f"{frame.hex()}: echo {bytes(got).hex(' ').upper()} does not answer "
-                        f"request {bytes(want).hex(' ').upper()}")
-
-
-def reply_for(request: Request) -> tuple[int, tuple[int, ...]]:
-    """(reply arbitration id, echoed bytes) by which a reply to `request` is recognised."""
+def echo_of(request: Request) -> bytes:
+    """The leading bytes every reply to `request` starts with (its command, and
+    its parameter or motion id where it has one)."""
     if isinstance(request, Command):
-        echo: tuple[int, ...] = (request.command,)
-    elif isinstance(request, GetParam):
-        echo = (CMD_GET_PARAM, request.param)
-    elif isinstance(request, SetParam):
-        echo = (CMD_SET_PARAM, request.param)
-    else:
-        echo = (CMD_SET_MOTION, request.motion)
-    return ID_ACK + request.module_id, echo
+        return bytes([request.command])
+    if isinstance(request, GetParam):
+        return bytes([CMD_GET_PARAM, request.param])
+    if isinstance(request, SetParam):
+        return bytes([CMD_SET_PARAM, request.param])
+    return bytes([CMD_SET_MOTION, request.motion])
+
+
+ECHO_LENGTHS = (2, 1)   # bytes an echo can have, longest first
+
+
+def _check_echo(frame: Frame, expect: Request) -> None:
+    want = echo_of(expect)
+    got = frame.data[:len(want)]
+    if got != want:
+        raise WrongEcho(f"{frame.hex()}: echo {got.hex(' ').upper()} does not answer "
+                        f"request {want.hex(' ').upper()}")
+
+
+def reply_for(request: Request) -> tuple[int, bytes]:
+    """(reply arbitration id, echoed bytes) by which a reply to `request` is recognised."""
+    return ids.reply_id(request.module_id), echo_of(request)
+
+
+def reply_keys(msg: Any) -> tuple[tuple[int, bytes], ...]:
+    """The `reply_for` keys a received frame could match, longest echo first."""
+    data = bytes(msg.data)
+    return tuple((msg.arbitration_id, data[:n]) for n in ECHO_LENGTHS)
+
+
+def answers(msg: Any, request: Request) -> bool:
+    """Whether a frame is on the reply id of `request` and echoes it (its payload unchecked)."""
+    reply_id, echo = reply_for(request)
+    return msg.arbitration_id == reply_id and bytes(msg.data[:len(echo)]) == echo

@@ -6,7 +6,7 @@ import struct
 import numpy as np
 import pytest
 
-from arm_bridge import codec as c
+from powercube import codec as c
 
 
 def hexbytes(text: str) -> bytes:
