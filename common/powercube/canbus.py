@@ -5,6 +5,7 @@ configuration (CAN_INTERFACE/CAN_CHANNEL/CAN_BITRATE, can.rc), else
 config/transport.yaml. A udp_multicast bus gets a 4 MiB receive buffer
 (python-can has no option for it; without it a fast burst loses a third
 of its frames, see ENVIRONMENT-NOTES.md) and needs the private namespace.
+`frame_bits` is a frame's time on the wire, for bandwidth models.
 """
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import os
 import socket
 
 import can
+from can.interfaces.udp_multicast import UdpMulticastBus
 
 from rigcommon import config
 from rigcommon.netns import require_isolated
@@ -54,16 +56,27 @@ def open_bus(program: str, interface: str | None = None, channel: str | None = N
 
 
 def enlarge_receive_buffer(bus, size: int = RECEIVE_BUFFER) -> int | None:
-    """Set SO_RCVBUF of a udp_multicast bus's socket; returns the size the kernel took."""
-    multicast = getattr(bus, "_multicast", None)
-    sock = getattr(multicast, "_socket", None)
-    if sock is None:
+    """Set SO_RCVBUF of a udp_multicast bus's socket; returns the size the kernel
+    took (None for any other interface: their buffers are the driver's).
+
+    python-can has no option for the buffer, but `BusABC.fileno()` is public
+    and udp_multicast's is its socket's descriptor: a socket object is wrapped
+    around that descriptor only to set the option, and detached again (it must
+    not close the bus's descriptor)."""
+    if not isinstance(bus, UdpMulticastBus):
         return None
+    fd = bus.fileno()
+    if fd < 0:
+        return None
+    sock = socket.socket(fileno=fd)
     try:
-        sock.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, size)
-    except OSError:  # not privileged: capped at net.core.rmem_max
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
-    return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, size)
+        except OSError:  # not privileged: capped at net.core.rmem_max
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
+        return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+    finally:
+        sock.detach()
 
 
 def frame_bits(dlc: int) -> int:
