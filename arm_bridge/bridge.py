@@ -35,12 +35,23 @@ MOTION_FOR = {"velocity": c.FVEL_EXT, "current": c.FCUR_EXT, "ramp": c.FRAMP_EXT
 PARAM_FOR = {"velocity": c.P_VELOCITY, "current": c.P_CURRENT}
 QUEUE_CAPACITY = 2000          # LCM messages per subscription waiting to be read
 DRAIN_FRACTION = 0.25          # at most this part of a cycle reading LCM at its start
+LATE_REPLY_GRACE_S = 0.002     # replies still on their way get this long to arrive before being discarded
+MIN_WINDOW_FRACTION = 0.5      # a velocity estimate needs acks spanning this part of velocity_window_s
+MODULE_STATE_MASK = 0x7FFFFFFF  # joint_status_t.module_state is int32; no state bit is that high
+MAX_TRAFFIC_FRAMES = 0x7FFF    # can_frame_t.n is int16: frames per CAN_TRAFFIC message
+METRICS_PERIOD_S = 1.0         # cycle rate and age percentile over this window
+US = 1e6                       # µs per s (LCM utime)
 
 
 class Bridge:
+    """`clock` (monotonic s) times the cycle, timeouts and silences; `wall_clock`
+    (epoch s, the time base of LCM utimes and of python-can's frame time stamps)
+    stamps messages and ages the values read from the bus."""
+
     def __init__(self, rig_cfg, settings: Settings, lc, bus, can_log=None,
-                 session: int | None = None, clock=time.monotonic, name: str = "arm_bridge"):
-        self.rig, self.s, self.lc, self.clock = rig_cfg, settings, lc, clock
+                 session: int | None = None, clock=time.monotonic, name: str = "arm_bridge",
+                 wall_clock=time.time):
+        self.rig, self.s, self.lc, self.clock, self.wall_clock = rig_cfg, settings, lc, clock, wall_clock
         self.joints = list(rig_cfg.joints)
         self.n = len(self.joints)
         self.ids = [j.module_id for j in self.joints]
@@ -50,7 +61,7 @@ class Bridge:
         self.boundary = SafetyBoundary(self.limits, settings)
         self.can_log = can_log
         self._traffic: list[tuple[int, object]] = []
-        self.driver = PowerCubeDriver(bus, clock=clock, on_frame=self._on_frame)
+        self.driver = PowerCubeDriver(bus, clock=clock, on_frame=self._on_frame, wall_clock=wall_clock)
         self.hb = Heartbeat(lc, name)
         for reason in ("undecodable",) + REASONS:
             self.hb.counters[f"rejected_{reason}"] = 0
@@ -100,7 +111,7 @@ class Bridge:
         except Undecodable as exc:
             self._reject("undecodable", f"{exc}", first=self.hb.counters["rejected_undecodable"] == 0)
             return
-        rejection = self.gate.check(cmd, self.clock(), int(time.time() * 1e6))
+        rejection = self.gate.check(cmd, self.clock(), int(self.wall_clock() * US))
         if rejection is not None:
             self._reject(rejection.reason, rejection.detail, rejection.first)
             return
@@ -146,7 +157,7 @@ class Bridge:
             log.info("module %d (%s): firmware 0x%04X serial %d limits %s", info.module_id,
                      info.name, info.version, info.serial, info.limits)
         self.words = [info.state for info in infos]
-        self.t_state = [time.time()] * self.n
+        self.t_state = [self.wall_clock()] * self.n
         self._read_positions()
         self._discard_late()
         # silence is counted from here: the start-up exchanges above wait up to
@@ -232,7 +243,7 @@ class Bridge:
         frames: list[c.Frame] = []
         driving = self.state not in (S.FAULT, S.HALTED)
         if driving:
-            wall = time.time()
+            wall = self.wall_clock()
             ages = [wall - min(tq, tv) for tq, tv in zip(self.t_q, self.t_qd)]
             plan = self.boundary.plan(now, self.command, self.command_time, self.q, self.qd, ages)
             motion = MOTION_FOR[plan.kind]
@@ -335,7 +346,7 @@ class Bridge:
         while len(window) > 2 and arrived - window[1][0] >= self.s.velocity_window_s:
             window.popleft()
         t0, q0 = window[0]
-        if arrived - t0 >= 0.5 * self.s.velocity_window_s:
+        if arrived - t0 >= MIN_WINDOW_FRACTION * self.s.velocity_window_s:
             self.qd[k] = (position - q0) / (arrived - t0)
             self.t_qd[k] = arrived - 0.5 * (arrived - t0)    # the estimate is of the window's middle
 
@@ -378,7 +389,7 @@ class Bridge:
                 self.driver.exchange([c.home(mid)], t)
         words = self.driver.exchange([c.get_param(mid, c.P_STATE) for mid in self.ids], t)
         self.words = [r.value if r is not None else 0 for r in words]
-        self.t_state = [time.time()] * self.n
+        self.t_state = [self.wall_clock()] * self.n
         self._read_positions()
         self._discard_late()   # replies from before the reset describe the old state
         now = self.clock()
@@ -391,7 +402,7 @@ class Bridge:
         log.warning("modules reset on request; holding")
 
     def _discard_late(self) -> None:
-        time.sleep(0.002)
+        time.sleep(LATE_REPLY_GRACE_S)
         self.driver.drain()
         self.driver.take_late()
 
@@ -415,7 +426,7 @@ class Bridge:
         return ""
 
     def _publish_status(self) -> None:
-        wall = time.time()
+        wall = self.wall_clock()
         q_age, qd_age, state_age = self._value_ages(wall)
         state, message = self.state, self.message
         if state in (S.OK, S.WATCHDOG):
@@ -424,13 +435,13 @@ class Bridge:
                 state, message = S.STALE, stale
                 self.hb.count("stale_statuses")
         m = S()
-        m.utime = int(wall * 1e6)
+        m.utime = int(wall * US)
         m.seq = self.status_seq
         self.status_seq += 1
         m.session, m.bridge_state, m.message, m.n = self.session, state, message, self.n
         m.position, m.velocity, m.current = list(self.q), list(self.qd), list(self.current)
         m.torque = [i * lim.torque_constant for i, lim in zip(self.current, self.limits)]
-        m.module_state = [w & 0x7FFFFFFF for w in self.words]
+        m.module_state = [w & MODULE_STATE_MASK for w in self.words]
         cmd = self.command
         m.command_mode = cmd.mode if cmd is not None else 0
         m.command_received = list(self.command_received)
@@ -441,9 +452,9 @@ class Bridge:
         self.lc.publish(self.ch_status, m.encode())
         a = rig.joint_status_age_t()
         a.utime, a.seq, a.n = m.utime, m.seq, self.n
-        us = lambda ages: [int(1e6 * x) if math.isfinite(x) else -1 for x in ages]
+        us = lambda ages: [int(US * x) if math.isfinite(x) else -1 for x in ages]
         a.position_age_us, a.velocity_age_us, a.state_age_us = us(q_age), us(qd_age), us(state_age)
-        a.cycle_late_us, a.max_age_us = int(1e6 * self.cycle_late), int(1e6 * self.s.max_value_age_s)
+        a.cycle_late_us, a.max_age_us = int(US * self.cycle_late), int(US * self.s.max_value_age_s)
         self.lc.publish(self.ch_age, a.encode())
         self._ages.append(max(q_age))
         self.hb.tx += 1
@@ -452,23 +463,23 @@ class Bridge:
     def _publish_traffic(self) -> None:
         if not self._traffic:
             return
-        frames, self._traffic = self._traffic[:0x7FFF], self._traffic[0x7FFF:]
+        frames, self._traffic = self._traffic[:MAX_TRAFFIC_FRAMES], self._traffic[MAX_TRAFFIC_FRAMES:]
         m = rig.can_frame_t()
-        m.utime = int(time.time() * 1e6)
+        m.utime = int(self.wall_clock() * US)
         m.seq = self.traffic_seq
         self.traffic_seq += 1
         m.n = len(frames)
-        m.frame_utime = [int(msg.timestamp * 1e6) for _, msg in frames]
+        m.frame_utime = [int(msg.timestamp * US) for _, msg in frames]
         m.direction = [d for d, _ in frames]
         m.arbitration_id = [msg.arbitration_id for _, msg in frames]
         m.dlc = [msg.dlc for _, msg in frames]
-        m.data = [bytes(msg.data).ljust(8, b"\0")[:8] for _, msg in frames]
+        m.data = [bytes(msg.data).ljust(c.MAX_DLC, b"\0")[:c.MAX_DLC] for _, msg in frames]
         self.lc.publish(self.ch_traffic, m.encode())
 
     def _metrics(self, now: float) -> None:
         self.cycles += 1
         self._rate_n += 1
-        if now - self._rate_t >= 1.0:
+        if now - self._rate_t >= METRICS_PERIOD_S:
             self.hb.metrics["cycle_hz"] = self._rate_n / (now - self._rate_t) if self._rate_t else 0.0
             self._rate_t, self._rate_n = now, 0
             ages = sorted(x for x in self._ages if math.isfinite(x))

@@ -28,6 +28,7 @@ from powercube import ids
 TX, RX = 1, 2
 MAX_OVERDUE = 256                  # timed-out requests remembered for their late replies
 MAX_LATE = 64                      # late replies kept for the caller between two take_late()
+HOMING_POLL_S = 0.01               # state word read this often while the modules home
 
 
 class StartupError(RuntimeError):
@@ -45,9 +46,11 @@ class ModuleInfo:
 
 
 class PowerCubeDriver:
-    def __init__(self, bus: can.BusABC, clock=time.monotonic, on_frame=None):
+    def __init__(self, bus: can.BusABC, clock=time.monotonic, on_frame=None, wall_clock=time.time):
+        """`clock` (monotonic s) times the waits; `wall_clock` (epoch s) stamps the frames
+        sent, as python-can stamps the frames received."""
         self.bus = bus
-        self.clock = clock
+        self.clock, self.wall_clock = clock, wall_clock
         self.on_frame = on_frame
         self.sent = 0
         self.received = 0
@@ -66,7 +69,7 @@ class PowerCubeDriver:
 
     # ------------------------------------------------------------ frames
     def send(self, frame: c.Frame) -> None:
-        msg = frame.to_message(timestamp=time.time())
+        msg = frame.to_message(timestamp=self.wall_clock())
         msg.is_rx = False
         self.bus.send(msg)
         self.sent += 1
@@ -214,7 +217,7 @@ class PowerCubeDriver:
                 if self.clock() > end:
                     raise StartupError(f"module {info.module_id} ({j.name}) not homed after "
                                        f"{settings.homing_timeout_s} s: state {c.describe_state(info.state)}")
-                time.sleep(0.01)
+                time.sleep(HOMING_POLL_S)
         for info, j in zip(infos, joints):
             info.limits = self._check_limits(info.module_id, j, settings, t, r)
         return infos

@@ -43,8 +43,16 @@ from powercube import ids
 
 _ERROR_BITS = (c.ST_ERROR | c.ST_HALTED | c.ST_COMM_ERROR | c.ST_BEYOND_SOFT | c.ST_CURLIMIT
                | c.STATE_BITS["TOW_ERROR"])
-_EPS_V = 1e-6
+_EPS_V = 1e-6                # rad/s: a commanded velocity below this is zero
+MOVING_SPEED = 1e-3          # rad/s: a measured joint faster than this moves (MOTION; pushing past a limit)
 SOFT_LIMIT_TOLERANCE = 1e-3  # rad: a ramp ending exactly on a limit may overshoot by a hair
+RAMP_ARRIVED = 1e-4          # rad: a ramp this close to its target, able to stop within a step, ends there
+MIN_RAMP_STEP_S = 1e-3       # s: the step that stop is judged over when update() comes faster
+RAMP_STEADY_TOLERANCE = 1e-9  # rad/s: at the ramp velocity (RAMP_STEADY) within rounding
+# Identity of an emulated module (a real one reports its own).
+FIRMWARE_VERSION = 0x3518    # a version that has parameter 0x62 (fw >= 0x2518, not 0x3500..0x3517)
+SERIAL_BASE = 10000          # serial number: this + module id
+GEAR_RATIO = 100.0
 
 
 @dataclass(frozen=True)
@@ -58,15 +66,15 @@ class Drive:
 
 
 class EmulatedModule:
-    """A PowerCube module for one configured joint (rigcommon.config.Joint)."""
+    """A PowerCube module for one configured joint (rigcommon.kinematics.Joint)."""
 
     def __init__(self, joint, watchdog_timeout: float = 0.1, position: float = 0.0,
-                 homed: bool = False, serial: int | None = None, version: int = 0x3518,
-                 homing_time: float = 0.05, config: int = 0, gear_ratio: float = 100.0):
+                 homed: bool = False, serial: int | None = None, version: int = FIRMWARE_VERSION,
+                 homing_time: float = 0.05, config: int = 0, gear_ratio: float = GEAR_RATIO):
         self.joint = joint
         self.module_id = joint.module_id
         self.watchdog_timeout = float(watchdog_timeout)
-        self.serial = serial if serial is not None else 10000 + joint.module_id
+        self.serial = serial if serial is not None else SERIAL_BASE + joint.module_id
         self.version = version
         self.homing_time = homing_time
         self.params = {
@@ -126,7 +134,7 @@ class EmulatedModule:
             vmax = min(self.params[c.P_RAMP_VEL], self.params[c.P_MAX_VEL])
             amax = min(self.params[c.P_RAMP_ACC], acc)
             err = self._target - self.position
-            if abs(err) < 1e-4 and abs(self._v_out) <= amax * max(dt, 1e-3):
+            if abs(err) < RAMP_ARRIVED and abs(self._v_out) <= amax * max(dt, MIN_RAMP_STEP_S):
                 self._v_out = 0.0
             else:
                 want = math.copysign(min(vmax, math.sqrt(2.0 * amax * abs(err))), err)
@@ -141,8 +149,8 @@ class EmulatedModule:
         lo = self.params[c.P_MIN_POS] - SOFT_LIMIT_TOLERANCE
         hi = self.params[c.P_MAX_POS] + SOFT_LIMIT_TOLERANCE
         push = self._v_out if self.mode != "current" else self._current
-        below = self.position < lo and (push < -_EPS_V or self.velocity < -1e-3)
-        above = self.position > hi and (push > _EPS_V or self.velocity > 1e-3)
+        below = self.position < lo and (push < -_EPS_V or self.velocity < -MOVING_SPEED)
+        above = self.position > hi and (push > _EPS_V or self.velocity > MOVING_SPEED)
         if below or above:
             self._halt(c.ST_ERROR | c.ST_BEYOND_SOFT)
 
@@ -173,12 +181,13 @@ class EmulatedModule:
     @property
     def state(self) -> int:
         word = self.flags
-        if self.mode == "homing" or abs(self._v_out) > _EPS_V or abs(self.velocity) > 1e-3:
+        if self.mode == "homing" or abs(self._v_out) > _EPS_V or abs(self.velocity) > MOVING_SPEED:
             word |= c.ST_MOTION
         if self.mode == "ramp":
             if self._v_out == 0.0:
                 word |= c.ST_RAMP_END
-            elif abs(self._v_out) >= min(self.params[c.P_RAMP_VEL], self.params[c.P_MAX_VEL]) - 1e-9:
+            elif abs(self._v_out) >= (min(self.params[c.P_RAMP_VEL], self.params[c.P_MAX_VEL])
+                                      - RAMP_STEADY_TOLERANCE):
                 word |= c.ST_RAMP_STEADY
             else:
                 word |= c.ST_RAMP_ACC
@@ -214,7 +223,7 @@ class EmulatedModule:
             c.P_GEAR_RATIO: lambda: self.gear_ratio,
             c.P_SETUP: lambda: 0,
             c.P_TARGET_POS: lambda: self._target if self._target is not None else self.position,
-            c.P_POS_STATE_DIO: lambda: (self.position, self.short_state, self.params[c.P_DIO] & 0xFF),
+            c.P_POS_STATE_DIO: lambda: (self.position, self.short_state, c.dio_byte(self.params[c.P_DIO])),
         }[pid]()
 
     # ------------------------------------------------------------ protocol side
@@ -274,7 +283,7 @@ class EmulatedModule:
         else:
             self._start(req, now)
         return [c.ack_motion(mid, req.motion, self.position, self.short_state,
-                             self.params[c.P_DIO] & 0xFF)]
+                             c.dio_byte(self.params[c.P_DIO]))]
 
     def _valid_param(self, pid: int, value) -> bool:
         if pid in (c.P_MAX_VEL, c.P_MAX_ACC, c.P_MAX_CUR, c.P_RAMP_VEL, c.P_RAMP_ACC):

@@ -154,6 +154,11 @@ CFG_DISABLE_ACK = 0x04000000
 CFG_SYNC_MOTION = 0x08000000
 
 
+def dio_byte(dio_word: int) -> int:
+    """The DIO byte of extended acks and 0x62 (inputs 0..3, outputs 4..7) of a DIO word (0x26)."""
+    return dio_word & 0xFF
+
+
 def state_names(word: int) -> list[str]:
     return [name for name, bit in STATE_BITS.items() if word & bit]
 

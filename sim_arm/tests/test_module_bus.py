@@ -11,7 +11,7 @@ from powercube import ids
 from powercube.canbus import enlarge_receive_buffer, frame_bits
 from rigcommon.config import load_rig
 from sim_arm.module_bus import ModuleBus
-from sim_arm.powercube_module import EmulatedModule
+from sim_arm.powercube_module import FIRMWARE_VERSION, EmulatedModule
 
 GROUP = "239.74.163.2"
 UNKNOWN_COMMAND, UNKNOWN_PARAM = 0x44, 0x99    # in no table of powercube-protocol.md §3, §5
@@ -87,7 +87,7 @@ def test_reset_query_home_and_move_every_joint(rig_bus):
     for j in rig.joints:
         mid = j.module_id
         assert c.decode_reply(cl.ask(c.reset(mid))) == c.CommandAck(mid, c.CMD_RESET)
-        assert cl.value(mid, c.P_VERSION) == 0x3518
+        assert cl.value(mid, c.P_VERSION) == FIRMWARE_VERSION
         assert cl.value(mid, c.P_MAX_POS) == pytest.approx(j.max, abs=1e-6)
         assert cl.value(mid, c.P_MAX_VEL) == pytest.approx(j.max_velocity, abs=1e-6)
         assert not cl.value(mid, c.P_STATE) & c.ST_HOME_OK

@@ -7,8 +7,8 @@ import pytest
 
 from powercube import codec as c
 from powercube import ids
-from rigcommon.config import Joint
-from sim_arm.powercube_module import EmulatedModule
+from rigcommon.kinematics import Joint
+from sim_arm.powercube_module import FIRMWARE_VERSION, SERIAL_BASE, EmulatedModule
 
 JOINT = Joint(name="j", module_id=3, min=-1.0, max=1.0, max_velocity=2.0,
               max_acceleration=10.0, max_current=5.0, torque_constant=0.4)
@@ -51,8 +51,8 @@ def test_reset_home_and_queries():
     r = Rig(homed=False)
     assert r.send(c.reset(3)) == [c.CommandAck(3, c.CMD_RESET)]
     assert not r.state() & c.ST_HOME_OK
-    assert r.send(c.get_param(3, c.P_VERSION))[0].value == 0x3518
-    assert r.send(c.get_param(3, c.P_SERIAL))[0].value == 10003
+    assert r.send(c.get_param(3, c.P_VERSION))[0].value == FIRMWARE_VERSION
+    assert r.send(c.get_param(3, c.P_SERIAL))[0].value == SERIAL_BASE + 3
     assert r.send(c.get_param(3, c.P_MIN_POS))[0].value == pytest.approx(-1.0)
     assert r.send(c.get_param(3, c.P_MAX_CUR))[0].value == pytest.approx(5.0)
     # not homed: motion refused, ack says NOT_OK, nothing moves
