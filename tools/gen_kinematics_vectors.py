@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rigcommon.config import REPO_ROOT, load_rig
-from rigcommon.kinematics import Camera, image_jacobian
+from rigcommon.config import REPO_ROOT, load_rig, parse_camera
+from rigcommon.kinematics import image_jacobian
 
 OUT = REPO_ROOT / "tests" / "vectors" / "kinematics.json"
 N = 25
@@ -75,7 +75,7 @@ def main():
                          "gravity_torque": v2.robot.gravity_torque(q).tolist(),
                          "pixel": v2.cameras[0].project(tip).tolist()})
 
-    cam = Camera.from_config(DISTORTED_CAMERA, "distorted test camera")
+    cam = parse_camera(DISTORTED_CAMERA, "distorted test camera")
     distorted = []
     for _ in range(N):
         p = (cam.position + cam.rotation.T @ np.array([rng.uniform(-0.6, 0.6), rng.uniform(-0.45, 0.45),

@@ -1,4 +1,7 @@
-"""Loading the rig description in config/ (YAML), with errors that name the file."""
+"""Loading the rig description in config/ (YAML), with errors that name the file.
+
+The YAML side only: the robots, joints and cameras it builds are the data
+classes of rigcommon.kinematics, which knows nothing of files."""
 from __future__ import annotations
 
 import functools
@@ -8,7 +11,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
+from powercube.ids import MAX_MODULE, MIN_MODULE, MODULE_IDS
+
+from .kinematics import Camera, Joint, PowerCube7, Vertical2, look_at, rotation_from_rvec
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 RIG_NAMES = ("powercube7", "vertical2")
@@ -97,20 +104,6 @@ def channel(key: str) -> str:
     return transport()["channels"][key]
 
 
-@dataclass(frozen=True)
-class Joint:
-    name: str
-    module_id: int
-    min: float            # rad
-    max: float            # rad
-    max_velocity: float   # rad/s
-    max_acceleration: float  # rad/s²
-    max_current: float    # A
-    torque_constant: float   # N·m/A
-    mass: float = 0.0     # kg (powercube7 links)
-    viscous_friction: float = 0.0  # N·m·s/rad
-
-
 def _require(d: dict, key: str, where: str):
     if key not in d:
         raise ConfigError(f"{where}: missing key '{key}'")
@@ -138,17 +131,69 @@ def parse_joints(items: list[dict], where: str) -> list[Joint]:
             raise ConfigError(f"{w}: {exc}") from None
         if not joints[-1].min < joints[-1].max:
             raise ConfigError(f"{w}: min_deg must be below max_deg")
-        if not 1 <= joints[-1].module_id <= 31:
-            raise ConfigError(f"{w}: module_id must be 1..31")
+        if joints[-1].module_id not in MODULE_IDS:
+            raise ConfigError(f"{w}: module_id must be {MIN_MODULE}..{MAX_MODULE}")
     return joints
+
+
+def parse_powercube7(cfg: dict, where: str) -> PowerCube7:
+    joints = parse_joints(_require(cfg, "joints", f"{where}: robot"), f"{where}: robot")
+    if len(joints) != 7:
+        raise ConfigError(f"{where}: robot.joints must list 7 joints, has {len(joints)}")
+    home = np.radians(np.asarray(cfg.get("home_deg", [0.0] * 7), dtype=float))
+    return PowerCube7(d1=float(cfg["d1"]), d3=float(cfg["d3"]), d5=float(cfg["d5"]),
+                      d7=float(cfg["d7"]),
+                      led_offset=np.asarray(cfg.get("led_offset", [0, 0, 0]), dtype=float),
+                      joints=joints, home=home,
+                      led_radius=float(cfg.get("led_radius", PowerCube7.led_radius)))
+
+
+def parse_vertical2(cfg: dict, where: str) -> Vertical2:
+    joints = parse_joints(_require(cfg, "joints", f"{where}: robot"), f"{where}: robot")
+    links = _require(cfg, "links", f"{where}: robot")
+    if len(joints) != 2 or len(links) != 2:
+        raise ConfigError(f"{where}: vertical2 needs 2 joints and 2 links")
+    return Vertical2(l1=float(cfg["l1"]), l2=float(cfg["l2"]),
+                     gravity=float(cfg.get("gravity", 9.81)),
+                     masses=tuple(float(l["mass"]) for l in links),
+                     coms=tuple(float(l["com"]) for l in links),
+                     inertias=tuple(float(l["inertia"]) for l in links),
+                     joints=joints, elbow=str(cfg.get("elbow", Vertical2.elbow)),
+                     led_radius=float(cfg.get("led_radius", Vertical2.led_radius)))
+
+
+def parse_camera(cfg: dict, where: str) -> Camera:
+    """A camera section of a rig file (or of vision_proc's calibration output)."""
+    ext = _require(cfg, "extrinsics", where)
+    if "rvec" in ext:
+        rot = rotation_from_rvec(ext["rvec"])
+        trans = np.asarray(_require(ext, "tvec", where), dtype=float)
+    else:
+        rot, trans = look_at(_require(ext, "position", where), _require(ext, "look_at", where),
+                             ext.get("up", [0, 0, 1]))
+    dist = np.zeros(5)
+    given = np.asarray(cfg.get("distortion", []), dtype=float)
+    if given.size > 5:
+        raise ConfigError(f"{where}: distortion takes at most 5 values (k1 k2 p1 p2 k3)")
+    dist[:given.size] = given
+    fmt = str(cfg.get("pixel_format", Camera.pixel_format))
+    if fmt not in ("GRAY8", "RGB8"):
+        raise ConfigError(f"{where}: pixel_format must be GRAY8 or RGB8, not {fmt}")
+    return Camera(name=str(_require(cfg, "name", where)),
+                  channel=str(cfg.get("channel", "CAMERA")),
+                  width=int(_require(cfg, "width", where)), height=int(_require(cfg, "height", where)),
+                  fx=float(_require(cfg, "fx", where)), fy=float(_require(cfg, "fy", where)),
+                  cx=float(_require(cfg, "cx", where)), cy=float(_require(cfg, "cy", where)),
+                  distortion=dist, rotation=rot, translation=trans,
+                  rate_hz=float(cfg.get("rate_hz", Camera.rate_hz)), pixel_format=fmt)
 
 
 @dataclass
 class Rig:
     name: str
     path: Path
-    robot: Any                 # kinematics.PowerCube7 or kinematics.Vertical2
-    cameras: list              # kinematics.Camera, in config order
+    robot: PowerCube7 | Vertical2
+    cameras: list[Camera]      # in config order
     tasks: dict[str, Any]
     leds: dict[str, Any]
     workspace: dict[str, tuple[float, float]] = field(default_factory=dict)
@@ -172,8 +217,6 @@ class Rig:
 
 
 def load_rig(rig: str | os.PathLike) -> Rig:
-    from . import kinematics  # kinematics depends on Joint from here
-
     path = rig_file(rig)
     data = load_yaml(path)
     where = str(path)
@@ -181,12 +224,12 @@ def load_rig(rig: str | os.PathLike) -> Rig:
     robot_cfg = _require(data, "robot", where)
     kind = _require(robot_cfg, "kind", f"{where}: robot")
     if kind == "powercube7":
-        robot = kinematics.PowerCube7.from_config(robot_cfg, where)
+        robot = parse_powercube7(robot_cfg, where)
     elif kind == "vertical2":
-        robot = kinematics.Vertical2.from_config(robot_cfg, where)
+        robot = parse_vertical2(robot_cfg, where)
     else:
         raise ConfigError(f"{where}: robot.kind '{kind}' is not one of {RIG_NAMES}")
-    cameras = [kinematics.Camera.from_config(c, f"{where}: cameras[{i}]")
+    cameras = [parse_camera(c, f"{where}: cameras[{i}]")
                for i, c in enumerate(_require(data, "cameras", where))]
     workspace = {k: (float(v[0]), float(v[1])) for k, v in data.get("workspace", {}).items()}
     return Rig(name=name, path=path, robot=robot, cameras=cameras,

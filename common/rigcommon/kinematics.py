@@ -1,5 +1,7 @@
-"""Forward kinematics, analytic Jacobians and camera models of both robots.
+"""Forward kinematics, analytic Jacobians and camera models of both robots,
+and the joint description they share with the rest of the rig.
 
+Data classes and maths only: rigcommon.config builds them from the YAML files.
 Mirrors common/cpp (C++); tests/vectors/kinematics.json proves them equal.
 """
 from __future__ import annotations
@@ -9,11 +11,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import ConfigError, Joint, parse_joints, _require
 
 # Standard DH of seed 1 Eq. (1): a = 0, twists below, d = [d1, 0, d3, 0, d5, 0, d7].
 POWERCUBE7_ALPHA = (math.pi / 2, -math.pi / 2, math.pi / 2, -math.pi / 2,
                     math.pi / 2, -math.pi / 2, 0.0)
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    module_id: int
+    min: float            # rad
+    max: float            # rad
+    max_velocity: float   # rad/s
+    max_acceleration: float  # rad/s²
+    max_current: float    # A
+    torque_constant: float   # N·m/A
+    mass: float = 0.0     # kg (powercube7 links)
+    viscous_friction: float = 0.0  # N·m·s/rad
 
 
 def dh_transform(alpha: float, d: float, theta: float) -> np.ndarray:
@@ -35,17 +50,6 @@ class PowerCube7:
     home: np.ndarray        # rad
     led_radius: float = 0.012
     n_active = 6            # joint 7 rolls about the tool axis and is held
-
-    @classmethod
-    def from_config(cls, cfg: dict, where: str) -> "PowerCube7":
-        joints = parse_joints(_require(cfg, "joints", f"{where}: robot"), f"{where}: robot")
-        if len(joints) != 7:
-            raise ConfigError(f"{where}: robot.joints must list 7 joints, has {len(joints)}")
-        home = np.radians(np.asarray(cfg.get("home_deg", [0.0] * 7), dtype=float))
-        return cls(d1=float(cfg["d1"]), d3=float(cfg["d3"]), d5=float(cfg["d5"]),
-                   d7=float(cfg["d7"]),
-                   led_offset=np.asarray(cfg.get("led_offset", [0, 0, 0]), dtype=float),
-                   joints=joints, home=home, led_radius=float(cfg.get("led_radius", 0.012)))
 
     @property
     def dh_d(self) -> tuple[float, ...]:
@@ -93,20 +97,6 @@ class Vertical2:
     elbow: str = "up"
     led_radius: float = 0.008
     n_active = 2
-
-    @classmethod
-    def from_config(cls, cfg: dict, where: str) -> "Vertical2":
-        joints = parse_joints(_require(cfg, "joints", f"{where}: robot"), f"{where}: robot")
-        links = _require(cfg, "links", f"{where}: robot")
-        if len(joints) != 2 or len(links) != 2:
-            raise ConfigError(f"{where}: vertical2 needs 2 joints and 2 links")
-        return cls(l1=float(cfg["l1"]), l2=float(cfg["l2"]),
-                   gravity=float(cfg.get("gravity", 9.81)),
-                   masses=tuple(float(l["mass"]) for l in links),
-                   coms=tuple(float(l["com"]) for l in links),
-                   inertias=tuple(float(l["inertia"]) for l in links),
-                   joints=joints, elbow=str(cfg.get("elbow", "up")),
-                   led_radius=float(cfg.get("led_radius", 0.008)))
 
     def tip_plane(self, q) -> np.ndarray:
         """(x, z) of the tip in the arm's plane, m."""
@@ -188,31 +178,6 @@ class Camera:
     translation: np.ndarray  # x_cam = R x_world + t
     rate_hz: float = 30.0
     pixel_format: str = "RGB8"
-
-    @classmethod
-    def from_config(cls, cfg: dict, where: str) -> "Camera":
-        ext = _require(cfg, "extrinsics", where)
-        if "rvec" in ext:
-            rot = rotation_from_rvec(ext["rvec"])
-            trans = np.asarray(_require(ext, "tvec", where), dtype=float)
-        else:
-            rot, trans = look_at(_require(ext, "position", where), _require(ext, "look_at", where),
-                                 ext.get("up", [0, 0, 1]))
-        dist = np.zeros(5)
-        given = np.asarray(cfg.get("distortion", []), dtype=float)
-        if given.size > 5:
-            raise ConfigError(f"{where}: distortion takes at most 5 values (k1 k2 p1 p2 k3)")
-        dist[:given.size] = given
-        fmt = str(cfg.get("pixel_format", "RGB8"))
-        if fmt not in ("GRAY8", "RGB8"):
-            raise ConfigError(f"{where}: pixel_format must be GRAY8 or RGB8, not {fmt}")
-        return cls(name=str(_require(cfg, "name", where)),
-                   channel=str(cfg.get("channel", "CAMERA")),
-                   width=int(_require(cfg, "width", where)), height=int(_require(cfg, "height", where)),
-                   fx=float(_require(cfg, "fx", where)), fy=float(_require(cfg, "fy", where)),
-                   cx=float(_require(cfg, "cx", where)), cy=float(_require(cfg, "cy", where)),
-                   distortion=dist, rotation=rot, translation=trans,
-                   rate_hz=float(cfg.get("rate_hz", 30.0)), pixel_format=fmt)
 
     @property
     def position(self) -> np.ndarray:

@@ -4,8 +4,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from rigcommon.config import REPO_ROOT, load_rig
-from rigcommon.kinematics import Camera, image_features, image_jacobian
+from rigcommon.config import REPO_ROOT, load_rig, parse_camera
+from rigcommon.kinematics import image_features, image_jacobian
 
 VECTORS = json.loads((REPO_ROOT / "tests" / "vectors" / "kinematics.json").read_text())
 TOL = 1e-9
@@ -48,7 +48,7 @@ def test_vertical2_matches_shared_vectors(v2):
 
 
 def test_distorted_camera_matches_shared_vectors():
-    cam = Camera.from_config(VECTORS["distorted_camera"]["config"], "test")
+    cam = parse_camera(VECTORS["distorted_camera"]["config"], "test")
     for case in VECTORS["distorted_camera"]["cases"]:
         assert np.linalg.norm(cam.project(case["point"]) - case["pixel"]) < TOL
         assert np.abs(cam.project_jacobian(case["point"]) - case["project_jacobian"]).max() < 1e-6
@@ -75,7 +75,7 @@ def test_analytic_jacobians_match_finite_differences(pc, v2):
         assert np.abs(lj - num).max() < 1e-4 * (1 + np.abs(num).max())
         q2 = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3)])
         assert np.abs(v2.robot.jacobian(q2) - central_difference(v2.robot.tip_plane, q2)).max() < 1e-7
-    cam = Camera.from_config(VECTORS["distorted_camera"]["config"], "test")
+    cam = parse_camera(VECTORS["distorted_camera"]["config"], "test")
     for case in VECTORS["distorted_camera"]["cases"]:
         num = central_difference(cam.project, case["point"])
         assert np.abs(cam.project_jacobian(case["point"]) - num).max() < 1e-4 * (1 + np.abs(num).max())

@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from rigcommon.config import load_rig
-from rigcommon.kinematics import Camera
+from rigcommon.config import parse_camera
 
 ROOT = Path(__file__).resolve().parents[2]
 TOOL = ROOT / "vision_proc" / "tools" / "render_calibration.py"
@@ -47,7 +47,7 @@ def test_stereo_calibration_recovers_the_configured_cameras(tmp_path, seed):
     # like the truth inside the workspace.
     cams = yaml.safe_load(out.read_text())["cameras"]
     for cfg in cams:
-        calibrated = Camera.from_config(cfg, "calibrated.yaml")
+        calibrated = parse_camera(cfg, "calibrated.yaml")
         true = truth[cfg["name"]]
         for p in ([0, 0.55, 0.115], [0.3, 0.4, -0.1], [-0.3, 0.75, 0.35]):
             assert abs(calibrated.project(p) - true.project(p)).max() < 1.5
