@@ -30,13 +30,14 @@ print(len(got), frames, flush=True)
 
 SEND = """
 import lcm, sys, can, time
+from powercube import codec
 from rigcommon.netns import require_isolated
 require_isolated("probe")
 lc = lcm.LCM(sys.argv[1])
 bus = can.Bus(interface="udp_multicast", channel="239.74.163.2")
 for i in range(20):
     lc.publish("PROBE", b"x")
-    bus.send(can.Message(arbitration_id=0x0E1, data=[1, 2, 3], is_extended_id=False))
+    bus.send(codec.get_param(1, codec.P_STATE).to_message())
     time.sleep(0.05)
 """
 

@@ -15,6 +15,7 @@ import lcm
 import pytest
 
 import rig
+from powercube import codec
 from rigcommon.config import REPO_ROOT, channel, lcm_url, transport
 
 SMOKE = REPO_ROOT / "build" / "common" / "cpp" / "lcm_smoke"
@@ -65,7 +66,7 @@ CAN_RECEIVER = textwrap.dedent("""
         msg = bus.recv(timeout=10)
         if msg is None:
             sys.exit(1)
-        if msg.arbitration_id == 0x0E3:
+        if msg.arbitration_id == int(sys.argv[2]):
             print(msg.arbitration_id, msg.data.hex(), flush=True)
             break
     bus.shutdown()
@@ -75,12 +76,13 @@ CAN_RECEIVER = textwrap.dedent("""
 def test_python_can_udp_multicast_between_processes():
     group = transport()["can"]["channel"]
     assert group.count(".") == 3, "the CAN default must be an IPv4 group"
-    proc = subprocess.Popen([sys.executable, "-c", CAN_RECEIVER, group], stdout=subprocess.PIPE, text=True)
+    # PowerCube example: FVEL 0.1 rad/s with extended ack to module 3.
+    frame = codec.set_motion(3, codec.FVEL_EXT, 0.1).to_message()
+    proc = subprocess.Popen([sys.executable, "-c", CAN_RECEIVER, group, str(frame.arbitration_id)],
+                            stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "ready"
     bus = can.Bus(interface="udp_multicast", channel=group)
     try:
-        # PowerCube example: FVEL 0.1 rad/s with extended ack to module 3.
-        frame = can.Message(arbitration_id=0x0E3, is_extended_id=False, data=bytes.fromhex("0b11cdcccc3d"))
         for _ in range(50):
             bus.send(frame)
             if proc.poll() is not None:
@@ -90,7 +92,7 @@ def test_python_can_udp_multicast_between_processes():
     finally:
         bus.shutdown()
     assert proc.returncode == 0
-    assert out.split() == [str(0x0E3), "0b11cdcccc3d"]
+    assert out.split() == [str(frame.arbitration_id), frame.data.hex()]
 
 
 @pytest.mark.skipif(shutil.which("javac") is None, reason="no JDK")
