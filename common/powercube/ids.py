@@ -60,21 +60,27 @@ def reply_id(module_id: int) -> int:
     return ID_ACK + module_id
 
 
-def kind_of(arbitration_id: int) -> IdKind:
+def _classify(arbitration_id: int) -> tuple[IdKind, int | None]:
     if arbitration_id == ID_ALL:
-        return IdKind.BROADCAST
+        return IdKind.BROADCAST, None
     for base, kind in _BASES:
         if base + MIN_MODULE <= arbitration_id <= base + MAX_MODULE:
-            return kind
-    return IdKind.FOREIGN
+            return kind, arbitration_id - base
+    return IdKind.FOREIGN, None
+
+
+# Every standard id classified once: the bridge and the modules ask for each frame they read.
+_TABLE = tuple(_classify(fid) for fid in STANDARD_IDS)
+_NOT_STANDARD = (IdKind.FOREIGN, None)
+
+
+def kind_of(arbitration_id: int) -> IdKind:
+    return (_TABLE[arbitration_id] if 0 <= arbitration_id < len(_TABLE) else _NOT_STANDARD)[0]
 
 
 def module_of(arbitration_id: int) -> int | None:
     """The module a set, get or reply id belongs to; None for a broadcast or a foreign id."""
-    for base, _ in _BASES:
-        if base + MIN_MODULE <= arbitration_id <= base + MAX_MODULE:
-            return arbitration_id - base
-    return None
+    return (_TABLE[arbitration_id] if 0 <= arbitration_id < len(_TABLE) else _NOT_STANDARD)[1]
 
 
 def is_host_id(arbitration_id: int) -> bool:
@@ -83,7 +89,7 @@ def is_host_id(arbitration_id: int) -> bool:
 
 
 def is_reply_id(arbitration_id: int) -> bool:
-    return ID_ACK + MIN_MODULE <= arbitration_id <= ID_ACK + MAX_MODULE
+    return kind_of(arbitration_id) is IdKind.REPLY
 
 
 def is_foreign_id(arbitration_id: int) -> bool:
