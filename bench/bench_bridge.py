@@ -106,9 +106,9 @@ def measure(rig_name: str, cycle_hz: float, seconds: float, bitrate: int) -> dic
         starts: list[float] = []
         inner = bridge.cycle
 
-        def timed_cycle():
+        def timed_cycle(**kw):
             starts.append(time.monotonic())
-            inner()
+            inner(**kw)
         bridge.cycle = timed_cycle
         stop = threading.Event()
         threading.Timer(seconds, stop.set).start()
