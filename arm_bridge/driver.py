@@ -101,7 +101,7 @@ class PowerCubeDriver:
         waiting: dict[tuple, list[int]] = {}
         for k, req in enumerate(requests):
             if req.module_id is not None:   # broadcasts have no reply
-                waiting.setdefault(self._key(req), []).append(k)
+                waiting.setdefault(c.reply_for(req), []).append(k)
         replies: list[c.Reply | None] = [None] * len(frames)
         self.arrival = [math.nan] * len(frames)
         for f in frames:
@@ -161,10 +161,6 @@ class PowerCubeDriver:
     def take_late(self) -> list[tuple[c.Reply, float]]:
         late, self.late = self.late, []
         return late
-
-    @staticmethod
-    def _key(req: c.Request) -> tuple[int, bytes]:
-        return c.reply_for(req)
 
     def request(self, frame: c.Frame, timeout: float, retries: int = 1) -> c.Reply | None:
         for _ in range(max(1, retries)):
