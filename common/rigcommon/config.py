@@ -1,7 +1,10 @@
 """Loading the rig description in config/ (YAML), with errors that name the file.
 
 The YAML side only: the robots, joints and cameras it builds are the data
-classes of rigcommon.kinematics, which knows nothing of files."""
+classes of rigcommon.kinematics, which knows nothing of files. kinematics (and
+numpy with its BLAS threads) is imported when a rig is parsed, not with this
+module: processes import config for the transport settings alone, and every
+thread they start runs at their real-time priority (rigcommon.realtime)."""
 from __future__ import annotations
 
 import functools
@@ -9,13 +12,13 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import yaml
 from powercube.ids import MAX_MODULE, MIN_MODULE, MODULE_IDS
 
-from .kinematics import Camera, Joint, PowerCube7, Vertical2, look_at, rotation_from_rvec
+if TYPE_CHECKING:
+    from .kinematics import Camera, Joint, PowerCube7, Vertical2
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 RIG_NAMES = ("powercube7", "vertical2")
@@ -111,6 +114,7 @@ def _require(d: dict, key: str, where: str):
 
 
 def parse_joints(items: list[dict], where: str) -> list[Joint]:
+    from .kinematics import Joint
     joints = []
     for i, j in enumerate(items):
         w = f"{where}: joints[{i}]"
@@ -137,6 +141,9 @@ def parse_joints(items: list[dict], where: str) -> list[Joint]:
 
 
 def parse_powercube7(cfg: dict, where: str) -> PowerCube7:
+    import numpy as np
+
+    from .kinematics import PowerCube7
     joints = parse_joints(_require(cfg, "joints", f"{where}: robot"), f"{where}: robot")
     if len(joints) != 7:
         raise ConfigError(f"{where}: robot.joints must list 7 joints, has {len(joints)}")
@@ -149,6 +156,7 @@ def parse_powercube7(cfg: dict, where: str) -> PowerCube7:
 
 
 def parse_vertical2(cfg: dict, where: str) -> Vertical2:
+    from .kinematics import Vertical2
     joints = parse_joints(_require(cfg, "joints", f"{where}: robot"), f"{where}: robot")
     links = _require(cfg, "links", f"{where}: robot")
     if len(joints) != 2 or len(links) != 2:
@@ -164,6 +172,9 @@ def parse_vertical2(cfg: dict, where: str) -> Vertical2:
 
 def parse_camera(cfg: dict, where: str) -> Camera:
     """A camera section of a rig file (or of vision_proc's calibration output)."""
+    import numpy as np
+
+    from .kinematics import Camera, look_at, rotation_from_rvec
     ext = _require(cfg, "extrinsics", where)
     if "rvec" in ext:
         rot = rotation_from_rvec(ext["rvec"])
