@@ -1,12 +1,14 @@
 """The emulated PowerCube module as a state machine: frames in, frames out,
 with a tiny integrator standing in for the joint (position += v·dt)."""
 import math
+import struct
 
 import pytest
 
-from arm_bridge import codec as c
-from rigcommon.config import Joint
-from sim_arm.powercube_module import EmulatedModule
+from powercube import codec as c
+from powercube import ids
+from rigcommon.kinematics import Joint
+from sim_arm.powercube_module import FIRMWARE_VERSION, SERIAL_BASE, EmulatedModule
 
 JOINT = Joint(name="j", module_id=3, min=-1.0, max=1.0, max_velocity=2.0,
               max_acceleration=10.0, max_current=5.0, torque_constant=0.4)
@@ -49,8 +51,8 @@ def test_reset_home_and_queries():
     r = Rig(homed=False)
     assert r.send(c.reset(3)) == [c.CommandAck(3, c.CMD_RESET)]
     assert not r.state() & c.ST_HOME_OK
-    assert r.send(c.get_param(3, c.P_VERSION))[0].value == 0x3518
-    assert r.send(c.get_param(3, c.P_SERIAL))[0].value == 10003
+    assert r.send(c.get_param(3, c.P_VERSION))[0].value == FIRMWARE_VERSION
+    assert r.send(c.get_param(3, c.P_SERIAL))[0].value == SERIAL_BASE + 3
     assert r.send(c.get_param(3, c.P_MIN_POS))[0].value == pytest.approx(-1.0)
     assert r.send(c.get_param(3, c.P_MAX_CUR))[0].value == pytest.approx(5.0)
     # not homed: motion refused, ack says NOT_OK, nothing moves
@@ -89,7 +91,7 @@ def test_set_param_changes_limit_and_refuses_read_only_or_invalid():
     r.run(0.2)
     assert r.m.drive.velocity == pytest.approx(0.25)
     assert r.send(c.set_param(3, c.P_MAX_VEL, -1.0)) == []
-    read_only = c.Frame(0x0E3, bytes([c.CMD_SET_PARAM, c.P_POSITION]) + c.pack_param(c.P_POSITION, 0.5))
+    read_only = c.Frame(ids.set_id(3), bytes([c.CMD_SET_PARAM, c.P_POSITION]) + c.pack_param(c.P_POSITION, 0.5))
     assert r.send(read_only) == []
     assert r.send(c.get_param(3, c.P_MAX_VEL))[0].value == pytest.approx(0.25)
 
@@ -223,7 +225,8 @@ def test_sync_motion_waits_for_start():
 def test_malformed_frame_raises_decode_error():
     r = Rig()
     with pytest.raises(c.WrongDlc):
-        r.m.handle(c.Frame(0x0E3, bytes.fromhex("0B 11 00")).to_message(), 0.0)
+        r.m.handle(c.Frame(ids.set_id(3), bytes([c.CMD_SET_MOTION, c.FVEL_EXT, 0])).to_message(), 0.0)
     with pytest.raises(c.BadPayload):
-        r.m.handle(c.Frame(0x0E3, bytes.fromhex("0B 11 00 00 C0 7F")).to_message(), 0.0)
+        nan = bytes([c.CMD_SET_MOTION, c.FVEL_EXT]) + struct.pack("<f", math.nan)
+        r.m.handle(c.Frame(ids.set_id(3), nan).to_message(), 0.0)
     assert not math.isnan(r.m.drive.velocity)
