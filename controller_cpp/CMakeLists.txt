@@ -4,6 +4,9 @@ add_library(controller_core
   src/stereo_model.cpp
   src/training.cpp
   src/laws.cpp
+  src/law_names.cpp
+  src/arm_laws.cpp
+  src/planar_laws.cpp
   src/analysis.cpp
   src/model_file.cpp
   src/settings.cpp

@@ -1,12 +1,18 @@
 #include "controller/controller_core.hpp"
 
-#include <chrono>
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
 namespace ctrl {
 namespace {
+
+// The servoed joints of each rig (their velocities/torques are what the laws compute).
+constexpr int kArmServoed = rig::PowerCube7::kActive;  // joint 7, the roll, is held
+constexpr int kPlanarServoed = rig::Vertical2::kActive;
+static_assert(Vec6::RowsAtCompileTime == kArmServoed, "the 7-DOF laws are written for joints 1-6");
+static_assert(Vec4::RowsAtCompileTime == 4, "stereo features: (u, v) in two cameras");
+constexpr int kStereoFeatures = 4, kStereoCameras = 2;
 
 std::int64_t elapsed_ns(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0).count();
@@ -15,6 +21,15 @@ std::int64_t elapsed_ns(std::chrono::steady_clock::time_point t0) {
 bool state_allows_motion(const rig::joint_status_t& s) {
   return s.bridge_state == rig::joint_status_t::OK || s.bridge_state == rig::joint_status_t::STARTING ||
          s.bridge_state == rig::joint_status_t::WATCHDOG;
+}
+
+int command_joints(const rig::Rig& rig, const std::string& kind, int servoed) {
+  if (rig.kind != kind) throw std::invalid_argument("rig " + rig.name + " is a " + rig.kind + ", not a " + kind);
+  const int n = static_cast<int>(rig.joints().size());
+  if (n < servoed)
+    throw std::invalid_argument("rig " + rig.name + " has " + std::to_string(n) + " joints; its laws servo " +
+                                std::to_string(servoed));
+  return n;
 }
 
 rig::controller_status_t make_status(std::int64_t utime, std::int64_t seq, const std::string& law, int8_t state,
@@ -35,25 +50,25 @@ rig::controller_status_t make_status(std::int64_t utime, std::int64_t seq, const
   return s;
 }
 
+void count_gaps(std::int64_t seq, std::int64_t& last_seq, Counters& c) {
+  if (last_seq >= 0 && seq > last_seq + 1) c.features_gaps += seq - last_seq - 1;
+  last_seq = seq;
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------- powercube7
 
-ArmController::ArmController(const rig::Rig& rig, const ArmSettings& settings, const std::string& law, double kp,
-                             std::unique_ptr<KsomModel> model)
-    : settings_(settings), law_(law), kp_(kp), forward_(rig.powercube7, rig.cameras), model_(std::move(model)),
-      ibvs_w_inv_sqrt_(settings.ibvs_weights.cwiseSqrt().cwiseInverse()) {
-  if (law_ == "ksom") {
-    if (!model_) throw std::invalid_argument("law ksom needs a trained model");
-    map_ = std::make_unique<KsomServoMap>(*model_, settings_.servo_sigma, settings_.servo.null_rank);
-  } else if (law_ != "ibvs-global" && law_ != "ibvs-local") {
-    throw std::invalid_argument("powercube7 laws are ksom, ibvs-global, ibvs-local; not '" + law_ + "'");
-  }
-}
+ArmController::ArmController(const rig::Rig& rig, const ArmSettings& settings, std::unique_ptr<KsomModel> model)
+    : settings_(settings),
+      law_name_(name(settings.law)),
+      joints_(command_joints(rig, "powercube7", kArmServoed)),
+      law_(make_arm_law(rig, settings, std::move(model))),
+      target_velocity_(settings.feed_forward_smoothing) {}
 
 void ArmController::on_status(const rig::joint_status_t& status) {
   ++counters_.statuses;
-  if (status.n < 6 || static_cast<int>(status.position.size()) < 6) {
+  if (status.n < kArmServoed || static_cast<int>(status.position.size()) < kArmServoed) {
     ++counters_.rejected;
     return;
   }
@@ -61,15 +76,13 @@ void ArmController::on_status(const rig::joint_status_t& status) {
 }
 
 ArmController::Hold ArmController::check(const rig::vision_features_t& f) const {
-  bool valid = f.n == 4 && f.n_cameras == 2 && f.paired;
-  for (int c = 0; valid && c < 2; ++c) valid = f.ee_valid[c] && f.target_valid[c];
+  bool valid = f.n == kStereoFeatures && f.n_cameras == kStereoCameras && f.paired;
+  for (int c = 0; valid && c < kStereoCameras; ++c) valid = f.ee_valid[c] && f.target_valid[c];
   if (!valid) return Hold::invalid;
   std::int64_t newest = f.source_utime[0];
   for (auto t : f.source_utime) newest = std::max(newest, t);
   if (f.utime - newest > static_cast<std::int64_t>(settings_.stale_after_s * 1e6)) return Hold::stale;
-  // ibvs needs the joints, and so does the ksom law's null-space pull.
-  const bool needs_joints = law_ != "ksom" || settings_.servo.null_gain > 0;
-  if (needs_joints &&
+  if (law_->needs_joints() &&
       (!status_ || f.utime - status_->utime > static_cast<std::int64_t>(settings_.status_stale_after_s * 1e6)))
     return Hold::no_joints;
   return Hold::none;
@@ -78,78 +91,42 @@ ArmController::Hold ArmController::check(const rig::vision_features_t& f) const 
 ControllerOutput ArmController::on_features(const rig::vision_features_t& f) {
   const auto t0 = std::chrono::steady_clock::now();
   ++counters_.features;
-  if (last_features_seq_ >= 0 && f.seq > last_features_seq_ + 1) counters_.features_gaps += f.seq - last_features_seq_ - 1;
-  last_features_seq_ = f.seq;
-
+  count_gaps(f.seq, last_features_seq_, counters_);
   Vec4 u_c = Vec4::Zero(), u_t = Vec4::Zero();
-  if (f.n == 4 && f.ee.size() == 4 && f.target.size() == 4)
-    for (int i = 0; i < 4; ++i) {
-      u_c[i] = f.ee[i];
-      u_t[i] = f.target[i];
-    }
-  const Hold hold = check(f);
-  Vec6 qdot = Vec6::Zero();
-  ControllerOutput out;
-  int8_t state = rig::controller_status_t::SERVOING;
-  std::array<int16_t, 3> winner{-1, -1, -1};
-
-  if (hold != Hold::none) {
+  if (f.n == kStereoFeatures && f.ee.size() == kStereoFeatures && f.target.size() == kStereoFeatures) {
+    u_c = Eigen::Map<const Vec4>(f.ee.data());
+    u_t = Eigen::Map<const Vec4>(f.target.data());
+  }
+  ArmStep step;
+  std::int8_t state = rig::controller_status_t::SERVOING;
+  if (check(f) != Hold::none) {
     ++counters_.invalid;
     state = rig::controller_status_t::HOLDING;
-    winner_ = -1;
-    integral_.setZero();
-    previous_features_utime_ = -1;
-    have_previous_target_ = false;
-    target_velocity_.setZero();
+    law_->hold();
+    target_velocity_.reset();
   } else {
-    // Target image velocity for the feed-forward, from successive target features.
-    if (have_previous_target_ && f.utime > previous_target_utime_) {
-      const Vec4 raw = (u_t - previous_target_) / ((f.utime - previous_target_utime_) * 1e-6);
-      const double a = settings_.feed_forward_smoothing;
-      target_velocity_ = a * raw + (1 - a) * target_velocity_;
-    }
-    have_previous_target_ = true;
-    previous_target_ = u_t;
-    previous_target_utime_ = f.utime;
-    const Vec4 udot = settings_.feed_forward ? target_velocity_ : Vec4::Zero();
-    const Vec4 e = u_t - u_c;
-    if (law_ == "ksom") {
-      Vec6 q;
-      if (status_)
-        for (int i = 0; i < 6; ++i) q[i] = status_->position[i];
-      // Integral step: time between feature messages, at most 0.1 s (a gap is not integrated).
-      const double dt = previous_features_utime_ < 0 ? 0.0 : std::clamp((f.utime - previous_features_utime_) * 1e-6, 0.0, 0.1);
-      previous_features_utime_ = f.utime;
-      const KsomLawOutput o =
-          ksom_law(*map_, settings_.servo, u_c, u_t, udot, kp_, winner_, status_ ? &q : nullptr, &integral_, dt);
-      winner_ = o.winner;
-      qdot = o.qdot;
-      const auto c = model_->lattice.coords(o.winner);
-      winner = {int16_t(c[0]), int16_t(c[1]), int16_t(c[2])};
-    } else {
-      Vec6 q;
-      for (int i = 0; i < 6; ++i) q[i] = status_->position[i];
-      if (law_ == "ibvs-global") {
-        qdot = ibvs_global_law(forward_, q, e, udot, kp_, ibvs_w_inv_sqrt_);
-      } else {
-        if (!have_local_ || (u_t - local_target_).norm() > settings_.relinearize_px) {
-          const Vec6 q_t = model_inverse(forward_, u_t, q);
-          local_pinv_ = weighted_pseudo_inverse(forward_.image_jacobian(q_t), ibvs_w_inv_sqrt_);
-          local_target_ = u_t;
-          have_local_ = true;
-        }
-        qdot = ibvs_local_law(local_pinv_, e, udot, kp_);
-      }
-    }
-    if (!qdot.allFinite()) qdot.setZero();
-    qdot = saturate_uniform(qdot, settings_.velocity_limit);
+    step = servo(f, u_c, u_t);
+    if (!step.qdot.allFinite()) step.qdot.setZero();
+    step.qdot = saturate_uniform(step.qdot, settings_.velocity_limit);
   }
   if (status_ && !state_allows_motion(*status_)) {
-    qdot.setZero();
+    step.qdot.setZero();
     state = rig::controller_status_t::HOLDING;
   }
+  return output(f, state, u_t - u_c, step, t0);
+}
 
-  out.status = make_status(f.utime, seq_, law_, state, f.seq, u_t - u_c);
+ArmStep ArmController::servo(const rig::vision_features_t& f, const Vec4& u_c, const Vec4& u_t) {
+  const Vec4& velocity = target_velocity_.update(u_t, f.utime);
+  Vec6 q;
+  if (status_) q = Eigen::Map<const Vec6>(status_->position.data());
+  return law_->step({f.utime, u_c, u_t, settings_.feed_forward ? velocity : Vec4::Zero(), status_ ? &q : nullptr});
+}
+
+ControllerOutput ArmController::output(const rig::vision_features_t& f, std::int8_t state, const Vec4& error,
+                                       const ArmStep& step, std::chrono::steady_clock::time_point t0) {
+  ControllerOutput out;
+  out.status = make_status(f.utime, seq_, law_name_, state, f.seq, error);
   if (status_) {
     out.has_command = true;
     rig::joint_command_t& c = out.command;
@@ -158,15 +135,15 @@ ControllerOutput ArmController::on_features(const rig::vision_features_t& f) {
     c.session = status_->session;
     c.features_seq = f.seq;
     c.mode = rig::joint_command_t::VELOCITY;
-    c.n = 7;
-    c.value.assign(7, 0.0);  // joint 7 (roll) held
-    for (int i = 0; i < 6; ++i) c.value[i] = qdot[i];
+    c.n = static_cast<std::int8_t>(joints_);
+    c.value.assign(joints_, 0.0);  // the joints beyond the servoed ones (joint 7, the roll) held
+    for (int i = 0; i < kArmServoed; ++i) c.value[i] = step.qdot[i];
     ++counters_.commands;
   } else {
     out.status.state = rig::controller_status_t::WAITING;
   }
   ++seq_;
-  for (int i = 0; i < 3; ++i) out.status.winner[i] = winner[i];
+  for (int i = 0; i < 3; ++i) out.status.winner[i] = step.winner[i];
   out.status.step_ns = elapsed_ns(t0);
   counters_.step_ns_sum += out.status.step_ns;
   return out;
@@ -174,20 +151,17 @@ ControllerOutput ArmController::on_features(const rig::vision_features_t& f) {
 
 // ----------------------------------------------------------------- vertical2
 
-PlanarController::PlanarController(const rig::Rig& rig, const PlanarSettings& settings, const std::string& law)
-    : settings_(settings), law_(law), origin_(rig.image_origin), target_(settings.default_target_px) {
-  if (law_ != "pd" && law_ != "pd-rbf")
-    throw std::invalid_argument("vertical2 laws are pd, pd-rbf; not '" + law_ + "'");
-  settings_.params.use_rbf = law_ == "pd-rbf";
-  w_hat_ = RbfWeights::Zero(1 + settings_.params.centres.size(), 2);
-}
+PlanarController::PlanarController(const rig::Rig& rig, const PlanarSettings& settings)
+    : settings_(settings),
+      law_name_(name(settings.law)),
+      joints_(command_joints(rig, "vertical2", kPlanarServoed)),
+      law_(make_planar_law(settings.law, settings.params)),
+      origin_(rig.image_origin),
+      target_(settings.default_target_px) {}
 
 void PlanarController::on_features(const rig::vision_features_t& f) {
   ++counters_.features;
-  if (last_features_seq_ >= 0 && f.seq > last_features_seq_ + 1) counters_.features_gaps += f.seq - last_features_seq_ - 1;
-  last_features_seq_ = f.seq;
-  have_features_ = true;
-  features_ = f;
+  count_gaps(f.seq, last_features_seq_, counters_);
   features_valid_ = f.n == 2 && f.ee.size() == 2 && !f.ee_valid.empty() && f.ee_valid[0];
   if (features_valid_) {
     last_valid_x_ = Eigen::Vector2d(f.ee[0], f.ee[1]) - origin_;
@@ -209,7 +183,7 @@ void PlanarController::on_target(const rig::target_t& t) {
 std::optional<ControllerOutput> PlanarController::on_status(const rig::joint_status_t& s) {
   const auto t0 = std::chrono::steady_clock::now();
   ++counters_.statuses;
-  if (s.n < 2 || s.position.size() < 2 || s.velocity.size() < 2) {
+  if (s.n < kPlanarServoed || s.position.size() < kPlanarServoed || s.velocity.size() < kPlanarServoed) {
     ++counters_.rejected;
     return std::nullopt;
   }
@@ -219,23 +193,19 @@ std::optional<ControllerOutput> PlanarController::on_status(const rig::joint_sta
   previous_status_utime_ = s.utime;
   if (last_valid_utime_ == 0 && !features_valid_) return std::nullopt;  // WAITING: no valid features yet
 
-  const Eigen::Vector2d q(s.position[0], s.position[1]), qdot(s.velocity[0], s.velocity[1]);
-  const PdRbfParams& p = settings_.params;
+  const Eigen::Vector2d error = target_ - last_valid_x_;
+  PlanarSample x{{s.position[0], s.position[1]}, {s.velocity[0], s.velocity[1]}, last_valid_x_, error};
   const double age = (s.utime - last_valid_utime_) * 1e-6;
-  const bool fresh = features_valid_ && age <= settings_.stale_after_s;
+  std::int8_t state = rig::controller_status_t::SERVOING;
   Eigen::Vector2d tau;
-  Eigen::Vector2d error = target_ - last_valid_x_;
-  int8_t state = rig::controller_status_t::SERVOING;
-  if (fresh) {
-    const PdRbfOutput o = pd_rbf_law(p, q, qdot, last_valid_x_, error, w_hat_);
-    tau = o.torque;
-    if (p.use_rbf) w_hat_ += dt * o.weight_rate;
+  if (features_valid_ && age <= settings_.stale_after_s) {
+    tau = law_->servo(x, dt);
   } else {
     // Hold: PD on the last valid error, decaying, plus the frozen RBF gravity estimate.
     ++counters_.invalid;
     state = rig::controller_status_t::HOLDING;
-    const Eigen::Vector2d decayed = error * std::exp(-std::max(0.0, age) / settings_.hold_decay_s);
-    tau = pd_rbf_law(p, q, qdot, last_valid_x_, decayed, w_hat_).torque;
+    x.error = error * std::exp(-std::max(0.0, age) / settings_.hold_decay_s);
+    tau = law_->hold(x);
   }
   if (!tau.allFinite()) tau.setZero();
   if (!state_allows_motion(s)) state = rig::controller_status_t::HOLDING;
@@ -248,10 +218,11 @@ std::optional<ControllerOutput> PlanarController::on_status(const rig::joint_sta
   c.session = s.session;
   c.features_seq = s.seq;  // the 2-DOF loop answers ARM_STATUS; the features used are in the status
   c.mode = rig::joint_command_t::TORQUE;
-  c.n = 2;
-  c.value = {tau[0], tau[1]};
-  out.status = make_status(s.utime, seq_, law_, state, last_features_seq_, error);
-  out.status.rbf_weight_norm = w_hat_.norm();
+  c.n = static_cast<std::int8_t>(joints_);
+  c.value.assign(joints_, 0.0);
+  for (int i = 0; i < kPlanarServoed; ++i) c.value[i] = tau[i];
+  out.status = make_status(s.utime, seq_, law_name_, state, last_features_seq_, error);
+  out.status.rbf_weight_norm = law_->adaptation_norm();
   ++seq_;
   ++counters_.commands;
   out.status.step_ns = elapsed_ns(t0);

@@ -146,6 +146,14 @@ std::string lattice_text(const Lattice& l) {
   return std::to_string(l.nx) + "x" + std::to_string(l.ny) + "x" + std::to_string(l.nz);
 }
 
+// --law NAME, parsed once; a law of the other rig is an error naming this rig's laws.
+template <typename FromName>
+auto law_from_option(const std::string& law, FromName from_name, const std::string& names, const rig::Rig& rig) {
+  const auto kind = from_name(law);
+  if (!kind) throw std::invalid_argument(rig.name + " laws are " + names + "; not '" + law + "'");
+  return *kind;
+}
+
 int run(int argc, char** argv) {
   std::string rig_name, law, model_path, kp_opt, lcm_url_opt, publish_url;
   std::string null_gain_opt;
@@ -174,24 +182,23 @@ int run(int argc, char** argv) {
   const rig::Rig rig = rig::load_rig(rig_name);
   const YAML::Node section = rig::process_config("controller", rig.name);
 
-  std::string ksom_detail;
+  std::string ksom_detail, law_name;
   std::unique_ptr<ArmController> arm;
   std::unique_ptr<PlanarController> planar;
   if (rig.kind == "powercube7") {
     ArmSettings s = load_arm_settings(rig, section);
-    if (law.empty()) law = s.law;
-    double kp = s.kp;
-    if (kp_opt == "paper") kp = s.kp_paper;
-    else if (!kp_opt.empty()) kp = parse_numbers(kp_opt, "--kp").at(0);
+    if (!law.empty()) s.law = law_from_option(law, arm_law_from_name, arm_law_names(), rig);
+    if (kp_opt == "paper") s.kp = s.kp_paper;
+    else if (!kp_opt.empty()) s.kp = parse_numbers(kp_opt, "--kp").at(0);
     if (feed_forward) s.feed_forward = true;
     if (ksom_paper) s.servo = KsomServoOptions{};
     if (!null_gain_opt.empty()) {
       s.servo.null_gain = parse_numbers(null_gain_opt, "--null-gain").at(0);
       if (s.servo.null_gain < 0) throw UsageError("--null-gain must be >= 0");
     }
-    if (law == "ksom") ksom_detail = ", " + describe(s.servo);
     std::unique_ptr<KsomModel> model;
-    if (law == "ksom") {
+    if (s.law == ArmLawKind::ksom) {
+      ksom_detail = ", " + describe(s.servo);
       const std::string path = model_path.empty() ? s.model_path : model_path;
       model = std::make_unique<KsomModel>(load_model_for(path, rig.name, rig::config_hash(rig.name)));
       const Lattice& want = s.training.lattice;
@@ -200,16 +207,19 @@ int run(int argc, char** argv) {
                              " lattice, but config/controller.yaml " + rig.name + ".ksom.lattice is " +
                              lattice_text(want) + " (retrain with ksom_train)");
     }
-    arm = std::make_unique<ArmController>(rig, s, law, kp, std::move(model));
+    law_name = name(s.law);
+    arm = std::make_unique<ArmController>(rig, s, std::move(model));
   } else {
     PlanarSettings s = load_planar_settings(rig, section);
-    if (law.empty()) law = s.law;
-    planar = std::make_unique<PlanarController>(rig, s, law);
+    if (!law.empty()) s.law = law_from_option(law, planar_law_from_name, planar_law_names(), rig);
+    law_name = name(s.law);
+    planar = std::make_unique<PlanarController>(rig, s);
   }
 
   const std::string url = rig::lcm_url(lcm_url_opt);
   if (check) {
-    std::printf("controller: configuration of rig %s, law %s%s is fine\n", rig.name.c_str(), law.c_str(), ksom_detail.c_str());
+    std::printf("controller: configuration of rig %s, law %s%s is fine\n", rig.name.c_str(), law_name.c_str(),
+                ksom_detail.c_str());
     return 0;
   }
   if (needs_isolation(url) || (!publish_url.empty() && needs_isolation(publish_url))) rig::require_isolated("controller");
@@ -249,7 +259,7 @@ int run(int argc, char** argv) {
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
   const Counters& counters = arm ? arm->counters() : planar->counters();
-  const std::string detail = "rig " + rig.name + ", law " + law + ksom_detail;
+  const std::string detail = "rig " + rig.name + ", law " + law_name + ksom_detail;
   proc.heartbeat(rig::process_status_t::STARTING, counters, detail, inputs);
   std::fprintf(stderr, "controller: %s on %s\n", detail.c_str(), url.c_str());
   auto next_heartbeat = std::chrono::steady_clock::now();

@@ -54,6 +54,14 @@ void reject_unknown_keys(const YAML::Node& n, const std::string& where) {
   }
 }
 
+// The law named in the file, parsed once (an unknown name is an error naming the key).
+template <typename FromName>
+auto law_kind(const std::string& law, FromName from_name, const std::string& names, const std::string& where) {
+  const auto kind = from_name(law);
+  if (!kind) throw rig::ConfigError(controller_file() + ": " + where + ".law '" + law + "' is not one of " + names);
+  return *kind;
+}
+
 Vec6 vec6(const std::vector<double>& v) {
   Vec6 out;
   for (int i = 0; i < 6; ++i) out[i] = v[i];
@@ -91,7 +99,7 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   const std::string w = rig.name;
   g_known.clear();
   ArmSettings a;
-  a.law = get<std::string>(s, "law", a.law, w);
+  a.law = law_kind(get<std::string>(s, "law", name(a.law), w), arm_law_from_name, arm_law_names(), w);
   a.model_path = resolve_path(get<std::string>(s, "model", "build/ksom_" + rig.name + ".ksom", w));
   a.kp = get<double>(s, "kp", a.kp, w);
   a.kp_paper = get<double>(s, "kp_paper", a.kp_paper, w);
@@ -157,8 +165,6 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   const YAML::Node ib = s["ibvs"] ? s["ibvs"] : YAML::Node(YAML::NodeType::Map);
   a.ibvs_weights = vec6(numbers(ib, "weights", 6, {1, 1, 1, 1, 1, 1}, w + ".ibvs"));
   a.relinearize_px = get<double>(ib, "relinearize_px", a.relinearize_px, w + ".ibvs");
-  if (a.law != "ksom" && a.law != "ibvs-global" && a.law != "ibvs-local")
-    throw rig::ConfigError(controller_file() + ": " + w + ".law '" + a.law + "' is not ksom, ibvs-global or ibvs-local");
   reject_unknown_keys(s, w);
   return a;
 }
@@ -167,9 +173,7 @@ PlanarSettings load_planar_settings(const rig::Rig& rig, const YAML::Node& s) {
   const std::string w = rig.name;
   g_known.clear();
   PlanarSettings p;
-  p.law = get<std::string>(s, "law", p.law, w);
-  if (p.law != "pd" && p.law != "pd-rbf")
-    throw rig::ConfigError(controller_file() + ": " + w + ".law '" + p.law + "' is not pd or pd-rbf");
+  p.law = law_kind(get<std::string>(s, "law", name(p.law), w), planar_law_from_name, planar_law_names(), w);
   const auto t = numbers(s, "default_target_px", 2, {80, 15}, w);
   p.default_target_px = {t[0], t[1]};
   p.stale_after_s = get<double>(s, "stale_after_s", p.stale_after_s, w);
@@ -198,7 +202,7 @@ PlanarSettings load_planar_settings(const rig::Rig& rig, const YAML::Node& s) {
   q.centres = evenly_spaced({first[0], first[1]}, {last[0], last[1]}, n);
   const auto widths = numbers(c, "rbf_widths", 2, {30, 20}, wc);
   q.widths = {widths[0], widths[1]};
-  q.use_rbf = p.law == "pd-rbf";
+  q.use_rbf = p.law == PlanarLawKind::pd_rbf;
   reject_unknown_keys(s, w);
   return p;
 }

@@ -52,6 +52,13 @@ struct Arm {
   ArmSettings settings = load_arm_settings(rig, rig::process_config("controller", "powercube7"));
   StereoForwardMap forward{rig.powercube7, rig.cameras};
   Vec6 home = rig.powercube7.home.head<6>();
+  // The configured settings with another law and gain.
+  ArmSettings with(ArmLawKind law, double kp) const {
+    ArmSettings s = settings;
+    s.law = law;
+    s.kp = kp;
+    return s;
+  }
   std::unique_ptr<KsomModel> small_model() {
     TrainingSettings t = settings.training;
     t.lattice = {4, 4, 4};
@@ -62,7 +69,7 @@ struct Arm {
 
 TEST(ArmController, WaitsForTheBridgeThenAnswersEveryFeatureMessage) {
   Arm a;
-  ArmController c(a.rig, a.settings, "ibvs-global", 1.0, nullptr);
+  ArmController c(a.rig, a.with(ArmLawKind::ibvs_global, 1.0));
   Vec6 dq;
   dq << 0.02, -0.01, 0.01, 0.02, -0.02, 0.01;
   const Vec4 ee = a.forward(a.home), target = ee + a.forward.image_jacobian(a.home) * dq;  // reachable error
@@ -90,7 +97,7 @@ TEST(ArmController, WaitsForTheBridgeThenAnswersEveryFeatureMessage) {
 
 TEST(ArmController, InvalidOrStaleFeaturesCommandZeroVelocity) {
   Arm a;
-  ArmController c(a.rig, a.settings, "ksom", 1.0, a.small_model());
+  ArmController c(a.rig, a.with(ArmLawKind::ksom, 1.0), a.small_model());
   c.on_status(arm_status(990000, a.home, 7));
   const Vec4 ee = a.forward(a.home), target = ee + Vec4(20, 0, 20, 0);
   ControllerOutput o = c.on_features(features(1000000, 1, ee, target));
@@ -122,13 +129,13 @@ TEST(ArmController, KsomPullNeedsFreshJointsThePaperLawDoesNot) {
   Arm a;
   const Vec4 ee = a.forward(a.home), target = ee + Vec4(20, 0, 20, 0);
   for (bool pull : {true, false}) {
-    ArmSettings s = a.settings;
+    ArmSettings s = a.with(ArmLawKind::ksom, 1.0);
     s.servo = KsomServoOptions{};
     if (pull) {
       s.servo.continuous = true;
       s.servo.null_gain = 3;
     }
-    ArmController c(a.rig, s, "ksom", 1.0, a.small_model());
+    ArmController c(a.rig, s, a.small_model());
     c.on_status(arm_status(0, a.home, 7));  // 1 s before the features: stale
     ControllerOutput o = c.on_features(features(1000000, 1, ee, target));
     const double speed = Eigen::Map<const Eigen::VectorXd>(o.command.value.data(), 7).norm();
@@ -149,7 +156,7 @@ TEST(ArmController, KsomPullNeedsFreshJointsThePaperLawDoesNot) {
 TEST(ArmController, SameInputsGiveBitIdenticalOutputs) {
   Arm a;
   auto run = [&](std::unique_ptr<KsomModel> model) {
-    ArmController c(a.rig, a.settings, "ksom", 1.0, std::move(model));
+    ArmController c(a.rig, a.with(ArmLawKind::ksom, 1.0), std::move(model));
     std::vector<std::uint8_t> bytes;
     Prng prng(3);
     Vec6 q = a.home;
@@ -171,10 +178,10 @@ TEST(ArmController, SameInputsGiveBitIdenticalOutputs) {
 
 TEST(ArmController, FeedForwardUsesTheTargetImageVelocity) {
   Arm a;
-  ArmSettings s = a.settings;
+  ArmSettings s = a.with(ArmLawKind::ibvs_global, 1.0);
   s.feed_forward = true;
   s.feed_forward_smoothing = 1.0;
-  ArmController c(a.rig, s, "ibvs-global", 1.0, nullptr);
+  ArmController c(a.rig, s);
   c.on_status(arm_status(1000000, a.home, 7));
   const Vec4 ee = a.forward(a.home);
   const Vec4 vel = a.forward.image_jacobian(a.home) * Vec6::Constant(0.05);  // px/s
@@ -194,7 +201,14 @@ struct Planar {
   Eigen::Vector2d pixels(const Eigen::Vector2d& q) const {
     return rig::image_features(rig.vertical2, rig.cameras, q).head<2>();
   }
+  PlanarSettings with(PlanarLawKind law) const {
+    PlanarSettings s = settings;
+    s.law = law;
+    return s;
+  }
 };
+
+const RbfWeights& weights(const PlanarController& c) { return dynamic_cast<const PdRbfLaw&>(c.law()).weights(); }
 
 rig::target_t image_target(const Eigen::Vector2d& px) {
   rig::target_t t{};
@@ -207,7 +221,7 @@ rig::target_t image_target(const Eigen::Vector2d& px) {
 
 TEST(PlanarController, ServosTheRigDynamicsThroughMessages) {
   Planar p;
-  PlanarController c(p.rig, p.settings, "pd-rbf");
+  PlanarController c(p.rig, p.with(PlanarLawKind::pd_rbf));
   PlanarArmState s;
   s.q = p.rig.vertical2.inverse(80 / 300.0, 15 / 300.0);
   EXPECT_FALSE(c.on_status(arm_status(0, s.q, 2)).has_value());  // no features yet
@@ -231,23 +245,23 @@ TEST(PlanarController, ServosTheRigDynamicsThroughMessages) {
     final_error = (Eigen::Vector2d(95, 15) - (p.pixels(s.q) - origin)).norm();
   }
   EXPECT_LT(final_error, 2.0);
-  EXPECT_GT(c.weights().norm(), 0.0);
+  EXPECT_GT(weights(c).norm(), 0.0);
 }
 
 TEST(PlanarController, StaleFeaturesHoldWithTheFrozenGravityEstimate) {
   Planar p;
-  PlanarController c(p.rig, p.settings, "pd-rbf");
+  PlanarController c(p.rig, p.with(PlanarLawKind::pd_rbf));
   const Eigen::Vector2d q = p.rig.vertical2.inverse(80 / 300.0, 15 / 300.0);
   c.on_features(features(0, 0, p.pixels(q), Eigen::Vector2d::Zero()));
   c.on_target(image_target({95, 15}));
   auto fresh = c.on_status(arm_status(1000, q, 2));
   ASSERT_TRUE(fresh.has_value());
   EXPECT_EQ(fresh->status.state, +rig::controller_status_t::SERVOING);
-  const RbfWeights w = c.weights();
+  const RbfWeights w = weights(c);
   auto held = c.on_status(arm_status(2000000, q, 2));  // 2 s without features
   ASSERT_TRUE(held.has_value());
   EXPECT_EQ(held->status.state, +rig::controller_status_t::HOLDING);
-  EXPECT_EQ(c.weights(), w);  // no adaptation without vision
+  EXPECT_EQ(weights(c), w);  // no adaptation without vision
   // P term decayed by exp(-2 / 0.5): close to the RBF term (zero here) alone.
   EXPECT_LT(std::abs(held->command.value[0]), 0.05 * std::abs(fresh->command.value[0]));
 }

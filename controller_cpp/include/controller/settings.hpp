@@ -3,6 +3,7 @@
 
 #include <string>
 
+#include "controller/law_names.hpp"
 #include "controller/laws.hpp"
 #include "controller/training.hpp"
 #include "rig_common/config.hpp"
@@ -10,7 +11,7 @@
 namespace ctrl {
 
 struct ArmSettings {           // powercube7
-  std::string law = "ksom";
+  ArmLawKind law = ArmLawKind::ksom;
   std::string model_path;      // absolute
   double kp = 1.0, kp_paper = 0.05;
   bool feed_forward = false;
@@ -26,7 +27,7 @@ struct ArmSettings {           // powercube7
 };
 
 struct PlanarSettings {        // vertical2
-  std::string law = "pd-rbf";
+  PlanarLawKind law = PlanarLawKind::pd_rbf;
   Eigen::Vector2d default_target_px{80, 15};
   double stale_after_s = 0.1, hold_decay_s = 0.5, max_dt_s = 0.01;
   PdRbfParams params;          // torque limits, R and the RBF filled in from the rig

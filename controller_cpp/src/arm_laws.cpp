@@ -1,0 +1,85 @@
+#include "controller/arm_laws.hpp"
+
+#include <algorithm>
+#include <stdexcept>
+
+namespace ctrl {
+namespace {
+
+std::unique_ptr<KsomModel> required(std::unique_ptr<KsomModel> model) {
+  if (!model) throw std::invalid_argument("law ksom needs a trained model");
+  return model;
+}
+
+}  // namespace
+
+KsomLaw::KsomLaw(std::unique_ptr<KsomModel> model, double servo_sigma, const KsomServoOptions& options, double kp)
+    : model_(required(std::move(model))),
+      map_(*model_, servo_sigma, options.null_rank),
+      options_(options),
+      kp_(kp) {}
+
+ArmStep KsomLaw::step(const ArmSample& x) {
+  const double dt =
+      previous_utime_ < 0 ? 0.0 : std::clamp((x.utime - previous_utime_) * 1e-6, 0.0, kMaxIntegralStepS);
+  previous_utime_ = x.utime;
+  const KsomLawOutput o = ksom_law(map_, options_, x.u_c, x.u_t, x.udot_t, kp_, winner_, x.q, &integral_, dt);
+  winner_ = o.winner;
+  const auto c = model_->lattice.coords(o.winner);
+  return {o.qdot, {std::int16_t(c[0]), std::int16_t(c[1]), std::int16_t(c[2])}};
+}
+
+void KsomLaw::hold() {
+  winner_ = -1;
+  integral_.setZero();
+  previous_utime_ = -1;
+}
+
+IbvsLaw::IbvsLaw(const rig::Rig& rig, Interaction interaction, const Vec6& weights, double kp, double relinearize_px)
+    : forward_(rig.powercube7, rig.cameras),
+      interaction_(interaction),
+      w_inv_sqrt_(weights.cwiseSqrt().cwiseInverse()),
+      kp_(kp),
+      relinearize_px_(relinearize_px) {}
+
+ArmStep IbvsLaw::step(const ArmSample& x) {
+  const Vec4 e = x.u_t - x.u_c;
+  if (interaction_ == Interaction::current) return {ibvs_global_law(forward_, *x.q, e, x.udot_t, kp_, w_inv_sqrt_)};
+  if (!have_desired_ || (x.u_t - desired_u_).norm() > relinearize_px_) {
+    const Vec6 q_t = model_inverse(forward_, x.u_t, *x.q);
+    desired_pinv_ = weighted_pseudo_inverse(forward_.image_jacobian(q_t), w_inv_sqrt_);
+    desired_u_ = x.u_t;
+    have_desired_ = true;
+  }
+  return {ibvs_local_law(desired_pinv_, e, x.udot_t, kp_)};
+}
+
+const Vec4& TargetVelocity::update(const Vec4& u_t, std::int64_t utime) {
+  if (have_previous_ && utime > previous_utime_) {
+    const Vec4 raw = (u_t - previous_) / ((utime - previous_utime_) * 1e-6);
+    velocity_ = smoothing_ * raw + (1 - smoothing_) * velocity_;
+  }
+  have_previous_ = true;
+  previous_ = u_t;
+  previous_utime_ = utime;
+  return velocity_;
+}
+
+void TargetVelocity::reset() {
+  have_previous_ = false;
+  velocity_.setZero();
+}
+
+std::unique_ptr<ArmLaw> make_arm_law(const rig::Rig& rig, const ArmSettings& s, std::unique_ptr<KsomModel> model) {
+  switch (s.law) {
+    case ArmLawKind::ksom:
+      return std::make_unique<KsomLaw>(std::move(model), s.servo_sigma, s.servo, s.kp);
+    case ArmLawKind::ibvs_global:
+      return std::make_unique<IbvsLaw>(rig, IbvsLaw::Interaction::current, s.ibvs_weights, s.kp, s.relinearize_px);
+    case ArmLawKind::ibvs_local:
+      return std::make_unique<IbvsLaw>(rig, IbvsLaw::Interaction::desired, s.ibvs_weights, s.kp, s.relinearize_px);
+  }
+  throw std::invalid_argument("unknown powercube7 law");
+}
+
+}  // namespace ctrl
