@@ -1,10 +1,11 @@
 # Settings of the controller process and of the KSOM tools (ksom_train,
 # ksom_analyze), keyed by rig. Robot, camera and task numbers live in
-# config/rigs/<rig>.yaml; only controller choices are here. Relative paths are
-# relative to the repository root.
+# config/rigs/<rig>.yaml; only controller choices are here. Every key is
+# required (this file is the only copy of these numbers). The KSOM model is not
+# configured here: `rig run` trains and caches it under build/models/ by the
+# hash of the rig and this file and passes it as `controller --model`.
 powercube7:
   law: ksom                      # ksom | ibvs-global | ibvs-local
-  model: build/ksom_powercube7.ksom
   # Proportional gain of θ̇ = Kp (ΣhA) e, s⁻¹. Seed 1 §7.2 gives Kp = 0.05 at
   # 0.1 s sampling: read literally a 20 s time constant (kp_paper, `--kp paper`);
   # read per sample (Δθ = Kp ΣhA e every 0.1 s) it is 0.5 s⁻¹. The default

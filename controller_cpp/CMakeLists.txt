@@ -21,7 +21,8 @@ add_executable(controller_tests
   tests/test_laws.cpp
   tests/test_model_file.cpp
   tests/test_controller_core.cpp
-  tests/test_ksom_servo.cpp)
+  tests/test_ksom_servo.cpp
+  tests/test_settings.cpp)
 target_link_libraries(controller_tests PRIVATE controller_core GTest::gtest_main)
 gtest_discover_tests(controller_tests TEST_PREFIX "controller." DISCOVERY_TIMEOUT 30)
 

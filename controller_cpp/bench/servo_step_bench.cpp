@@ -28,13 +28,17 @@ int main(int argc, char** argv) {
   std::string model_path, repeat_opt = "20";
   for (int i = 1; i < argc; ++i)
     if (!take_option(argc, argv, i, "--model", &model_path) && !take_option(argc, argv, i, "--repeat", &repeat_opt)) {
-      std::fprintf(stderr, "usage: controller_bench [--model FILE] [--repeat N]\n");
+      std::fprintf(stderr, "usage: controller_bench --model FILE [--repeat N]\n");
       return 2;
     }
+  if (model_path.empty()) {
+    std::fprintf(stderr, "controller_bench: --model FILE is required (a model written by ksom_train)\n");
+    return 2;
+  }
   const rig::Rig rig = rig::load_rig("powercube7");
   const ArmSettings s = load_arm_settings(rig, rig::process_config("controller", "powercube7"));
   const StereoForwardMap fwd(rig.powercube7, rig.cameras);
-  const KsomModel model = load_model_for(model_path.empty() ? s.model_path : model_path, rig.name,
+  const KsomModel model = load_model_for(model_path, rig.name,
                                          rig::config_hash(rig.name));
   const KsomServoMap map(model, s.servo_sigma, s.servo.null_rank);
   // The law `controller` runs with this config (issue 14: continuous map and

@@ -33,7 +33,8 @@ Settings: config/controller.yaml (<rig>.*).
   --rig NAME            powercube7 or vertical2 (required)
   --law LAW             ksom | ibvs-global | ibvs-local (powercube7), pd | pd-rbf (vertical2);
                         default from config
-  --model FILE          KSOM model file (law ksom; default from config)
+  --model FILE          KSOM model file written by ksom_train (required for law ksom;
+                        `rig run` trains and caches one under build/models/)
   --kp VALUE|paper      proportional gain of the 7-DOF laws, s^-1 ("paper": kp_paper = 0.05)
   --feed-forward        feed the target's image velocity forward (7-DOF)
   --ksom-paper          the paper-literal ksom law (winner's precomputed ΣhA, no
@@ -191,7 +192,11 @@ int run(int argc, char** argv) {
     if (kp_opt == "paper") s.kp = s.kp_paper;
     else if (!kp_opt.empty()) s.kp = parse_numbers(kp_opt, "--kp").at(0);
     if (feed_forward) s.feed_forward = true;
-    if (ksom_paper) s.servo = KsomServoOptions{};
+    if (ksom_paper) {  // the remedies of issue 14 off; the rest of ksom.servo is unused then
+      s.servo.continuous = false;
+      s.servo.null_gain = 0;
+      s.servo.integral_gain = 0;
+    }
     if (!null_gain_opt.empty()) {
       s.servo.null_gain = parse_numbers(null_gain_opt, "--null-gain").at(0);
       if (s.servo.null_gain < 0) throw UsageError("--null-gain must be >= 0");
@@ -199,7 +204,10 @@ int run(int argc, char** argv) {
     std::unique_ptr<KsomModel> model;
     if (s.law == ArmLawKind::ksom) {
       ksom_detail = ", " + describe(s.servo);
-      const std::string path = model_path.empty() ? s.model_path : model_path;
+      if (model_path.empty())
+        throw UsageError("law ksom needs --model FILE (a model written by ksom_train; `rig run` trains and caches one "
+                         "under build/models/)");
+      const std::string& path = model_path;
       model = std::make_unique<KsomModel>(load_model_for(path, rig.name, rig::config_hash(rig.name)));
       const Lattice& want = s.training.lattice;
       if (!(model->lattice == want))

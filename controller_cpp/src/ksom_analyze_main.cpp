@@ -21,7 +21,7 @@ namespace {
 const char* kHelp = R"(usage: ksom_analyze [options]
 
   --rig NAME          rig the model belongs to (default powercube7)
-  --model FILE        model file (default: <rig>.model of config/controller.yaml)
+  --model FILE        model file, as written by ksom_train (required)
   --cameras FILE      camera model to evaluate with (default: the configured one)
   --eigenvalues FILE  CSV: node, eigenvalues (re, im) of LJ(θ_γ)·W^-1/2·ΣhA   [ksom_eigenvalues.csv]
   --errors FILE       CSV: node, coarse/fine positioning error at w_γ (px, mm) [ksom_centre_errors.csv]
@@ -111,7 +111,7 @@ int run(int argc, char** argv) {
   }
   const rig::Rig rig = rig::load_rig(rig_name);
   const ArmSettings s = load_arm_settings(rig, rig::process_config("controller", rig.name));
-  if (model_path.empty()) model_path = s.model_path;
+  if (model_path.empty()) throw UsageError("--model FILE is required (a model written by ksom_train)");
   ModelMetadata meta;
   const KsomModel m = load_model_for(model_path, rig.name, rig::config_hash(rig.name), &meta);
   const StereoForwardMap forward(rig.powercube7, cameras_file.empty() ? rig.cameras : load_cameras(cameras_file, rig.name));

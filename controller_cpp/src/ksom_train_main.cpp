@@ -22,11 +22,14 @@ Trains the KSOM inverse-Jacobian map of seed 1 (Kumar & Behera 2010) for the
 config/controller.yaml (<rig>.ksom); the options override them.
 
   --rig NAME           rig (default powercube7; must be a powercube7 kind)
-  --out FILE           model file (default: <rig>.model in config/controller.yaml)
-  --patterns N         training patterns (default 500000)
-  --seed S             random seed of the initial lattice and the targets (default 1)
-  --lattice N[,N,N]    lattice size (default 7,7,7)
-  --weights w1,...,w6  diagonal of W (default 1,1,1,1,1,1; seed 1's weighted map: 1,1,100,1,1,1)
+  --out FILE           model file to write (required; `rig run` caches its models
+                       under build/models/)
+  --patterns N         training patterns (default: <rig>.ksom.training.patterns)
+  --seed S             random seed of the initial lattice and the targets
+                       (default: <rig>.ksom.training.seed)
+  --lattice N[,N,N]    lattice size (default: <rig>.ksom.lattice)
+  --weights w1,...,w6  diagonal of W (default: <rig>.ksom.weights; seed 1's
+                       weighted map: 1,1,100,1,1,1)
   --cameras FILE       calibrated cameras (YAML with a `cameras:` list in the
                        config/rigs format) instead of the configured model
   --snapshots FILE     CSV of the eigenvalues at the centre node (Fig. 3) every
@@ -119,7 +122,7 @@ int run(int argc, char** argv) {
     if ((t.weights.array() <= 0).any()) throw UsageError("--weights must be > 0");
   }
   if (t.patterns < 1) throw UsageError("--patterns must be >= 1");
-  if (out.empty()) out = s.model_path;
+  if (out.empty()) throw UsageError("--out FILE is required (where to write the model)");
 
   ModelMetadata meta;
   meta.rig = rig.name;

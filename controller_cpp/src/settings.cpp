@@ -14,30 +14,38 @@ std::string controller_file() { return rig::config_dir() + "/controller.yaml"; }
 // left in the file afterwards is a typo or a setting this program does not have.
 thread_local std::set<std::string> g_known;
 
+[[noreturn]] void fail(const std::string& path, const std::string& problem) {
+  throw rig::ConfigError(controller_file() + ": " + path + ": " + problem);
+}
+
+// Every setting is required: config/controller.yaml is its only copy.
 template <typename T>
-T get(const YAML::Node& n, const std::string& key, const T& fallback, const std::string& where) {
+T get(const YAML::Node& n, const std::string& key, const std::string& where) {
   g_known.insert(where + "." + key);
-  if (!n[key]) return fallback;
+  if (!n[key]) fail(where + "." + key, "missing (a required setting)");
   try {
     return n[key].as<T>();
   } catch (const YAML::Exception& e) {
-    throw rig::ConfigError(controller_file() + ": " + where + "." + key + ": " + e.what());
+    fail(where + "." + key, e.what());
   }
 }
 
-std::vector<double> numbers(const YAML::Node& n, const std::string& key, size_t count,
-                            const std::vector<double>& fallback, const std::string& where) {
-  const auto v = get<std::vector<double>>(n, key, fallback, where);
-  if (v.size() != count)
-    throw rig::ConfigError(controller_file() + ": " + where + "." + key + ": expected " + std::to_string(count) +
-                           " numbers");
+// A required sub-section (a mapping).
+YAML::Node section(const YAML::Node& n, const std::string& key, const std::string& where) {
+  if (!n[key]) fail(where + "." + key, "missing (a required section)");
+  if (!n[key].IsMap()) fail(where + "." + key, "expected a mapping");
+  return n[key];
+}
+
+std::vector<double> numbers(const YAML::Node& n, const std::string& key, size_t count, const std::string& where) {
+  const auto v = get<std::vector<double>>(n, key, where);
+  if (v.size() != count) fail(where + "." + key, "expected " + std::to_string(count) + " numbers");
   return v;
 }
 
-Decay decay(const YAML::Node& n, const std::string& key, const Decay& fallback, const std::string& where) {
-  const auto v = numbers(n, key, 2, {fallback.initial, fallback.final}, where);
-  if (v[0] <= 0 || v[1] <= 0)
-    throw rig::ConfigError(controller_file() + ": " + where + "." + key + ": values must be > 0");
+Decay decay(const YAML::Node& n, const std::string& key, const std::string& where) {
+  const auto v = numbers(n, key, 2, where);
+  if (v[0] <= 0 || v[1] <= 0) fail(where + "." + key, "values must be > 0");
   return {v[0], v[1]};
 }
 
@@ -58,7 +66,7 @@ void reject_unknown_keys(const YAML::Node& n, const std::string& where) {
 template <typename FromName>
 auto law_kind(const std::string& law, FromName from_name, const std::string& names, const std::string& where) {
   const auto kind = from_name(law);
-  if (!kind) throw rig::ConfigError(controller_file() + ": " + where + ".law '" + law + "' is not one of " + names);
+  if (!kind) fail(where + ".law", "'" + law + "' is not one of " + names);
   return *kind;
 }
 
@@ -69,11 +77,6 @@ Vec6 vec6(const std::vector<double>& v) {
 }
 
 }  // namespace
-
-std::string resolve_path(const std::string& path) {
-  if (path.empty() || path[0] == '/') return path;
-  return rig::config_dir() + "/../" + path;
-}
 
 std::string describe(const KsomServoOptions& o) {
   if (!o.continuous && o.null_gain <= 0 && o.integral_gain <= 0) return "paper-literal (winner's precomputed ΣhA)";
@@ -99,72 +102,68 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   const std::string w = rig.name;
   g_known.clear();
   ArmSettings a;
-  a.law = law_kind(get<std::string>(s, "law", name(a.law), w), arm_law_from_name, arm_law_names(), w);
-  a.model_path = resolve_path(get<std::string>(s, "model", "build/ksom_" + rig.name + ".ksom", w));
-  a.kp = get<double>(s, "kp", a.kp, w);
-  a.kp_paper = get<double>(s, "kp_paper", a.kp_paper, w);
-  a.feed_forward = get<bool>(s, "feed_forward", a.feed_forward, w);
-  a.feed_forward_smoothing = get<double>(s, "feed_forward_smoothing", a.feed_forward_smoothing, w);
-  a.stale_after_s = get<double>(s, "stale_after_s", a.stale_after_s, w);
-  a.status_stale_after_s = get<double>(s, "status_stale_after_s", a.status_stale_after_s, w);
-  const double fraction = get<double>(s, "velocity_limit_fraction", 1.0, w);
+  a.law = law_kind(get<std::string>(s, "law", w), arm_law_from_name, arm_law_names(), w);
+  a.kp = get<double>(s, "kp", w);
+  a.kp_paper = get<double>(s, "kp_paper", w);
+  a.feed_forward = get<bool>(s, "feed_forward", w);
+  a.feed_forward_smoothing = get<double>(s, "feed_forward_smoothing", w);
+  a.stale_after_s = get<double>(s, "stale_after_s", w);
+  a.status_stale_after_s = get<double>(s, "status_stale_after_s", w);
+  const double fraction = get<double>(s, "velocity_limit_fraction", w);
   for (int i = 0; i < 6; ++i) a.velocity_limit[i] = fraction * rig.powercube7.joints.at(i).max_velocity;
 
-  const YAML::Node k = s["ksom"] ? s["ksom"] : YAML::Node(YAML::NodeType::Map);
   const std::string wk = w + ".ksom";
-  const auto lat = numbers(k, "lattice", 3, {7, 7, 7}, wk);
+  const YAML::Node k = section(s, "ksom", w);
+  const auto lat = numbers(k, "lattice", 3, wk);
   a.training.lattice = {int(lat[0]), int(lat[1]), int(lat[2])};
   for (double d : lat)
-    if (d < 2 || d > 64) throw rig::ConfigError(controller_file() + ": " + wk + ".lattice: sizes must be 2..64");
-  a.training.weights = vec6(numbers(k, "weights", 6, {1, 1, 1, 1, 1, 1}, wk));
-  if ((a.training.weights.array() <= 0).any())
-    throw rig::ConfigError(controller_file() + ": " + wk + ".weights must be > 0");
-  a.servo_sigma = get<double>(k, "servo_sigma", a.servo_sigma, wk);
-  const YAML::Node sv = k["servo"] ? k["servo"] : YAML::Node(YAML::NodeType::Map);
+    if (d < 2 || d > 64) fail(wk + ".lattice", "sizes must be 2..64");
+  a.training.weights = vec6(numbers(k, "weights", 6, wk));
+  if ((a.training.weights.array() <= 0).any()) fail(wk + ".weights", "must be > 0");
+  a.servo_sigma = get<double>(k, "servo_sigma", wk);
   const std::string wsv = wk + ".servo";
+  const YAML::Node sv = section(k, "servo", wk);
   KsomServoOptions& o = a.servo;
-  o.continuous = get<bool>(sv, "continuous", o.continuous, wsv);
-  o.neighbours = get<int>(sv, "neighbours", o.neighbours, wsv);
-  o.rho = get<double>(sv, "rho", o.rho, wsv);
-  o.null_gain = get<double>(sv, "null_gain", o.null_gain, wsv);
-  o.null_rank = get<int>(sv, "null_rank", o.null_rank, wsv);
-  o.null_corrections = get<int>(sv, "null_corrections", o.null_corrections, wsv);
-  o.integral_gain = get<double>(sv, "integral_gain", o.integral_gain, wsv);
-  o.integral_leak_s = get<double>(sv, "integral_leak_s", o.integral_leak_s, wsv);
-  o.integral_limit = get<double>(sv, "integral_limit", o.integral_limit, wsv);
+  o.continuous = get<bool>(sv, "continuous", wsv);
+  o.neighbours = get<int>(sv, "neighbours", wsv);
+  o.rho = get<double>(sv, "rho", wsv);
+  o.null_gain = get<double>(sv, "null_gain", wsv);
+  o.null_rank = get<int>(sv, "null_rank", wsv);
+  o.null_corrections = get<int>(sv, "null_corrections", wsv);
+  o.integral_gain = get<double>(sv, "integral_gain", wsv);
+  o.integral_leak_s = get<double>(sv, "integral_leak_s", wsv);
+  o.integral_limit = get<double>(sv, "integral_limit", wsv);
   if (o.integral_gain < 0 || o.integral_leak_s < 0 || o.integral_limit <= 0)
-    throw rig::ConfigError(controller_file() + ": " + wsv + ": integral_gain, integral_leak_s must be >= 0, integral_limit > 0");
-  if (o.null_corrections < 0 || o.null_corrections > 4)
-    throw rig::ConfigError(controller_file() + ": " + wsv + ".null_corrections must be 0..4");
-  if (o.neighbours < 1 || o.neighbours > 64)
-    throw rig::ConfigError(controller_file() + ": " + wsv + ".neighbours must be 1..64");
-  if (o.rho <= 0) throw rig::ConfigError(controller_file() + ": " + wsv + ".rho must be > 0");
-  if (o.null_gain < 0) throw rig::ConfigError(controller_file() + ": " + wsv + ".null_gain must be >= 0");
-  if (o.null_rank < 0 || o.null_rank > 4)
-    throw rig::ConfigError(controller_file() + ": " + wsv + ".null_rank must be 0..4");
+    fail(wsv, "integral_gain, integral_leak_s must be >= 0, integral_limit > 0");
+  if (o.null_corrections < 0 || o.null_corrections > 4) fail(wsv + ".null_corrections", "must be 0..4");
+  if (o.neighbours < 1 || o.neighbours > 64) fail(wsv + ".neighbours", "must be 1..64");
+  if (o.rho <= 0) fail(wsv + ".rho", "must be > 0");
+  if (o.null_gain < 0) fail(wsv + ".null_gain", "must be >= 0");
+  if (o.null_rank < 0 || o.null_rank > 4) fail(wsv + ".null_rank", "must be 0..4");
 
-  const YAML::Node t = k["training"] ? k["training"] : YAML::Node(YAML::NodeType::Map);
   const std::string wt = wk + ".training";
+  const YAML::Node t = section(k, "training", wk);
   TrainingSettings& tr = a.training;
-  tr.patterns = get<std::int64_t>(t, "patterns", tr.patterns, wt);
-  tr.seed = get<std::uint64_t>(t, "seed", tr.seed, wt);
-  tr.theta_init = get<std::string>(t, "theta_init", "home", wt);
-  tr.init.theta_noise = get<double>(t, "theta_noise", tr.init.theta_noise, wt);
-  tr.init.a_noise = get<double>(t, "a_noise", 0.003, wt);
-  tr.margin_px = get<double>(t, "margin_px", tr.margin_px, wt);
-  tr.schedule.epsilon = decay(t, "epsilon", tr.schedule.epsilon, wt);
-  tr.schedule.epsilon_prime = decay(t, "epsilon_prime", tr.schedule.epsilon_prime, wt);
-  tr.schedule.sigma = decay(t, "sigma", tr.schedule.sigma, wt);
-  tr.schedule.sigma_prime = decay(t, "sigma_prime", tr.schedule.sigma_prime, wt);
-  tr.schedule.h_cutoff = get<double>(t, "h_cutoff", tr.schedule.h_cutoff, wt);
-  tr.schedule.min_dv_px = get<double>(t, "min_dv_px", tr.schedule.min_dv_px, wt);
-  tr.schedule.clamp_nodes = get<bool>(t, "clamp_nodes", tr.schedule.clamp_nodes, wt);
-  tr.schedule.max_correction_rad = get<double>(t, "max_correction_rad", tr.schedule.max_correction_rad, wt);
-  a.snapshot_every = get<int>(t, "snapshot_every", a.snapshot_every, wt);
+  tr.patterns = get<std::int64_t>(t, "patterns", wt);
+  tr.seed = get<std::uint64_t>(t, "seed", wt);
+  tr.theta_init = get<std::string>(t, "theta_init", wt);
+  tr.init.theta_noise = get<double>(t, "theta_noise", wt);
+  tr.init.a_noise = get<double>(t, "a_noise", wt);
+  tr.margin_px = get<double>(t, "margin_px", wt);
+  tr.schedule.epsilon = decay(t, "epsilon", wt);
+  tr.schedule.epsilon_prime = decay(t, "epsilon_prime", wt);
+  tr.schedule.sigma = decay(t, "sigma", wt);
+  tr.schedule.sigma_prime = decay(t, "sigma_prime", wt);
+  tr.schedule.h_cutoff = get<double>(t, "h_cutoff", wt);
+  tr.schedule.min_dv_px = get<double>(t, "min_dv_px", wt);
+  tr.schedule.clamp_nodes = get<bool>(t, "clamp_nodes", wt);
+  tr.schedule.max_correction_rad = get<double>(t, "max_correction_rad", wt);
+  a.snapshot_every = get<int>(t, "snapshot_every", wt);
 
-  const YAML::Node ib = s["ibvs"] ? s["ibvs"] : YAML::Node(YAML::NodeType::Map);
-  a.ibvs_weights = vec6(numbers(ib, "weights", 6, {1, 1, 1, 1, 1, 1}, w + ".ibvs"));
-  a.relinearize_px = get<double>(ib, "relinearize_px", a.relinearize_px, w + ".ibvs");
+  const std::string wi = w + ".ibvs";
+  const YAML::Node ib = section(s, "ibvs", w);
+  a.ibvs_weights = vec6(numbers(ib, "weights", 6, wi));
+  a.relinearize_px = get<double>(ib, "relinearize_px", wi);
   reject_unknown_keys(s, w);
   return a;
 }
@@ -173,34 +172,34 @@ PlanarSettings load_planar_settings(const rig::Rig& rig, const YAML::Node& s) {
   const std::string w = rig.name;
   g_known.clear();
   PlanarSettings p;
-  p.law = law_kind(get<std::string>(s, "law", name(p.law), w), planar_law_from_name, planar_law_names(), w);
-  const auto t = numbers(s, "default_target_px", 2, {80, 15}, w);
+  p.law = law_kind(get<std::string>(s, "law", w), planar_law_from_name, planar_law_names(), w);
+  const auto t = numbers(s, "default_target_px", 2, w);
   p.default_target_px = {t[0], t[1]};
-  p.stale_after_s = get<double>(s, "stale_after_s", p.stale_after_s, w);
-  p.hold_decay_s = get<double>(s, "hold_decay_s", p.hold_decay_s, w);
-  p.max_dt_s = get<double>(s, "max_dt_s", p.max_dt_s, w);
-  const double fraction = get<double>(s, "torque_limit_fraction", 1.0, w);
+  p.stale_after_s = get<double>(s, "stale_after_s", w);
+  p.hold_decay_s = get<double>(s, "hold_decay_s", w);
+  p.max_dt_s = get<double>(s, "max_dt_s", w);
+  const double fraction = get<double>(s, "torque_limit_fraction", w);
   PdRbfParams& q = p.params;
   for (int i = 0; i < 2; ++i) {
     const auto& j = rig.vertical2.joints.at(i);
     q.torque_limit[i] = fraction * j.max_current * j.torque_constant;
   }
   q.rotation = rig.image_rotation;
-  const YAML::Node c = s["pd_rbf"] ? s["pd_rbf"] : YAML::Node(YAML::NodeType::Map);
   const std::string wc = w + ".pd_rbf";
-  const auto kp = numbers(c, "kp", 2, {0.2, 0.2}, wc), kd = numbers(c, "kd", 2, {0.3, 0.3}, wc);
+  const YAML::Node c = section(s, "pd_rbf", w);
+  const auto kp = numbers(c, "kp", 2, wc), kd = numbers(c, "kd", 2, wc);
   q.kp = Eigen::Vector2d(kp[0], kp[1]).asDiagonal();
   q.kd = Eigen::Vector2d(kd[0], kd[1]).asDiagonal();
-  q.kw = get<double>(c, "kw", q.kw, wc);
-  q.kappa = get<double>(c, "kappa", q.kappa, wc);
-  q.mu = get<double>(c, "mu", q.mu, wc);
-  const auto l = numbers(c, "estimated_lengths", 2, {0.105, 0.105}, wc);
+  q.kw = get<double>(c, "kw", wc);
+  q.kappa = get<double>(c, "kappa", wc);
+  q.mu = get<double>(c, "mu", wc);
+  const auto l = numbers(c, "estimated_lengths", 2, wc);
   q.estimated_lengths = {l[0], l[1]};
-  const int n = get<int>(c, "rbf_neurons", 8, wc);
-  const auto first = numbers(c, "rbf_first_centre", 2, {100, 60}, wc);
-  const auto last = numbers(c, "rbf_last_centre", 2, {-100, -60}, wc);
+  const int n = get<int>(c, "rbf_neurons", wc);
+  const auto first = numbers(c, "rbf_first_centre", 2, wc);
+  const auto last = numbers(c, "rbf_last_centre", 2, wc);
   q.centres = evenly_spaced({first[0], first[1]}, {last[0], last[1]}, n);
-  const auto widths = numbers(c, "rbf_widths", 2, {30, 20}, wc);
+  const auto widths = numbers(c, "rbf_widths", 2, wc);
   q.widths = {widths[0], widths[1]};
   q.use_rbf = p.law == PlanarLawKind::pd_rbf;
   reject_unknown_keys(s, w);

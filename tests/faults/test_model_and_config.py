@@ -73,16 +73,21 @@ def bad_model(kind, tmp_path, good):
 
 MODELS = ["missing", "unreadable (a directory)", "truncated", "wrong magic", "another rig configuration",
           "another lattice (5x5x5)"]
-INJECTED = {"unknown key": "with `kp:` renamed `kpp:` (a typo)", "wrong type": "with `kp: fast`",
+INJECTED = {"unknown key": "with a line `kpp: 1.0` added (a setting the controller does not have)",
+            "missing key": "with `kp:` renamed `kpp:` (a typo: the required `kp` is missing)",
+            "wrong type": "with `kp: fast`",
             "missing file": "without controller.yaml",
             "rig run --model <wrong magic>": "`rig run --law ksom --model <file>`, <file> a model whose first 8 "
                                              "bytes are not KSOMMODL",
             "rig run with an unknown key in controller.yaml": "`rig run --law ibvs-global` with RIG_CONFIG_DIR=<config>: "
-                                                              "controller.yaml's `kp:` renamed `kpp:`",
+                                                              "controller.yaml with a line `kpp: 1.0` added",
             "rig run with a wrong type in bridge.yaml": "`rig run --law ibvs-global` with RIG_CONFIG_DIR=<config>: "
                                                         "bridge.yaml `cycle_hz: [100]`"}
 CONFIGS = {  # case -> (edit or removal of the config copy, words the error must contain)
-    "unknown key": ({"edit": ("controller.yaml", r"^  kp: .*$", "  kpp: 1.0")}, ["controller.yaml", "kpp", "unknown key"]),
+    "unknown key": ({"edit": ("controller.yaml", r"^(  kp: .*)$", r"\1\n  kpp: 1.0")},
+                    ["controller.yaml", "kpp", "unknown key"]),
+    "missing key": ({"edit": ("controller.yaml", r"^  kp: .*$", "  kpp: 1.0")},
+                    ["controller.yaml", "powercube7.kp", "missing"]),
     "wrong type": ({"edit": ("controller.yaml", r"^  kp: .*$", "  kp: fast")}, ["controller.yaml", "powercube7.kp"]),
     "missing file": ({"remove": "controller.yaml"}, ["controller.yaml", "no such config file"]),
 }
@@ -116,6 +121,17 @@ def test_controller_refuses_a_bad_model(kind, good_model, tmp_path, fault_row):
     assert str(path) in out.stderr and all(w in out.stderr for w in words), out.stderr
 
 
+def test_controller_ksom_needs_a_model(fault_row):
+    """The model has one location, the one `rig run` passes: no default path in config."""
+    out, seconds = run_controller(["--law", "ksom"])
+    words = ["--model", "ksom_train"]
+    ok = out.returncode == 2 and all(w in out.stderr for w in words)
+    fault_row("KSOM model: not given", "controller --law ksom without --model",
+              f"exit {out.returncode}: {last_line(out.stderr)}",
+              f"exit status {out.returncode} after {seconds:.2f} s; message asks for --model", ok)
+    assert out.returncode == 2 and all(w in out.stderr for w in words), out.stderr
+
+
 @pytest.mark.parametrize("case", list(CONFIGS))
 def test_controller_refuses_a_bad_config(case, tmp_path, fault_row):
     change, words = CONFIGS[case]
@@ -131,7 +147,8 @@ def test_controller_refuses_a_bad_config(case, tmp_path, fault_row):
 
 RUNS = {  # case -> (extra rig run arguments, config change, words the error must contain)
     "rig run --model <wrong magic>": ("magic", None, ["bad magic", "nothing started"]),
-    "rig run with an unknown key in controller.yaml": (None, {"edit": ("controller.yaml", r"^  kp: .*$", "  kpp: 1.0")},
+    "rig run with an unknown key in controller.yaml": (None, {"edit": ("controller.yaml", r"^(  kp: .*)$",
+                                                                       r"\1\n  kpp: 1.0")},
                                                        ["kpp", "unknown key"]),
     "rig run with a wrong type in bridge.yaml": (None, {"edit": ("bridge.yaml", r"^  cycle_hz: .*$", "  cycle_hz: [100]")},
                                                  ["bridge.yaml"]),

@@ -6,6 +6,7 @@
 
 #include <Eigen/Dense>
 
+#include <limits>
 #include <vector>
 
 #include "controller/ksom.hpp"
@@ -52,16 +53,19 @@ Vec6 model_inverse(const StereoForwardMap& model, const Vec4& u_t, const Vec6& q
 Vec6 ibvs_local_law(const Mat64& pinv_at_target, const Vec4& e, const Vec4& udot_t, double kp);
 
 // ---- 2-DOF (centred image frame x_s, px; robot→image rotation R) -------
+// Filled in by load_planar_settings: the gains from config/controller.yaml,
+// R and the torque limits from config/rigs.
 struct PdRbfParams {
-  Eigen::Matrix2d kp = Eigen::Vector2d(0.2, 0.2).asDiagonal();   // N·m per (m·px) through Ĵᵀ
-  Eigen::Matrix2d kd = Eigen::Vector2d(0.3, 0.3).asDiagonal();   // N·m·s/rad
-  double kw = 1.3, kappa = 1e-4, mu = 0.035;
-  Eigen::Vector2d estimated_lengths{0.105, 0.105};                // l̂1, l̂2, m
+  Eigen::Matrix2d kp = Eigen::Matrix2d::Zero();                    // N·m per (m·px) through Ĵᵀ
+  Eigen::Matrix2d kd = Eigen::Matrix2d::Zero();                    // N·m·s/rad
+  double kw = 0, kappa = 0, mu = 0;                                // Ŵ update of Eq. (16)
+  Eigen::Vector2d estimated_lengths = Eigen::Vector2d::Zero();      // l̂1, l̂2, m
   Eigen::Matrix2d rotation = Eigen::Matrix2d::Identity();          // R(θ), robot → image axes
   std::vector<Eigen::Vector2d> centres;                            // RBF centres, px
-  Eigen::Vector2d widths{30, 20};                                  // p, px per axis
+  Eigen::Vector2d widths = Eigen::Vector2d::Ones();                // p, px per axis
   bool use_rbf = true;                                             // false: the pd law
-  Eigen::Vector2d torque_limit{1e9, 1e9};                          // N·m
+  Eigen::Vector2d torque_limit =                                   // N·m (none unless set)
+      Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
 };
 // Centres evenly spaced on the segment from `first` to `last` (seed 2: 8 from [100, 60] to [-100, -60]).
 std::vector<Eigen::Vector2d> evenly_spaced(const Eigen::Vector2d& first, const Eigen::Vector2d& last, int n);
