@@ -62,10 +62,10 @@ Vec6 model_inverse(const StereoForwardMap& model, const Vec4& u_t, const Vec6& q
   Vec6 q = q_start;
   for (int it = 0; it < iterations; ++it) {
     const Vec4 e = u_t - model(q);
-    if (e.norm() < 1e-9) break;
+    if (e.norm() < ModelInverse::kConvergedPx) break;
     const Mat46 lj = model.image_jacobian(q);
-    // Damped least squares (λ² in px²/rad²) keeps steps bounded near singularities.
-    const Eigen::Matrix4d a = lj * lj.transpose() + 1e2 * Eigen::Matrix4d::Identity();
+    // Damped least squares keeps steps bounded near singularities.
+    const Eigen::Matrix4d a = lj * lj.transpose() + ModelInverse::kDampingPx2 * Eigen::Matrix4d::Identity();
     q = (q + lj.transpose() * a.ldlt().solve(e)).cwiseMax(lo).cwiseMin(hi);
   }
   return q;
@@ -106,8 +106,7 @@ PdRbfOutput pd_rbf_law(const PdRbfParams& p, const Eigen::Vector2d& q, const Eig
     const Eigen::VectorXd sigma = rbf_activation(p, x_s);
     tau += w_hat.transpose() * sigma;
     const Eigen::Vector2d f = x_err / (1 + x_err.norm());
-    // Ĵ is singular only with the arm stretched (q2 = 0); fall back to the pseudo-inverse there.
-    const Eigen::Vector2d jinv_f = std::abs(j_hat.determinant()) > 1e-9
+    const Eigen::Vector2d jinv_f = std::abs(j_hat.determinant()) > kSingularJacobianDet
                                        ? Eigen::Vector2d(j_hat.inverse() * p.rotation.transpose() * f)
                                        : Eigen::Vector2d(j_hat.completeOrthogonalDecomposition().solve(p.rotation.transpose() * f));
     out.weight_rate = -p.kw * sigma * (qdot - p.mu * jinv_f).transpose() -

@@ -7,6 +7,15 @@ namespace vision {
 namespace {
 
 constexpr int kFixed = 1024;  // fixed-point scale of the coarse-scan scores
+// An LED colour whose chroma (its distance from grey, in RGB units of 0-255)
+// is below this is white for the tracker: scored by intensity, not chroma.
+constexpr double kMinChromaNorm = 20.0;
+// A class direction that the separation from the other classes' chroma leaves
+// shorter than this (unit vectors: two nearly parallel colours) is kept as it was.
+constexpr double kMinSeparatedNorm = 0.2;
+// The local background (the ROI outline's mean score) is capped at this
+// fraction of the seed level, so a blob that fills its ROI cannot raise its own background.
+constexpr double kMaxBackgroundOfSeed = 0.5;
 
 // Unit score direction and the score of the lit LED for an RGB colour.
 // Coloured LEDs: the chroma direction (orthogonal to grey, so grey background
@@ -15,7 +24,7 @@ void rgb_direction(const std::array<double, 3>& c, std::array<double, 3>& dir, d
   const double mean = (c[0] + c[1] + c[2]) / 3.0;
   std::array<double, 3> chroma{c[0] - mean, c[1] - mean, c[2] - mean};
   const double norm = std::sqrt(chroma[0] * chroma[0] + chroma[1] * chroma[1] + chroma[2] * chroma[2]);
-  if (norm < 20.0) {
+  if (norm < kMinChromaNorm) {
     dir = {1.0 / 3, 1.0 / 3, 1.0 / 3};
     full = mean;
   } else {
@@ -76,7 +85,7 @@ void separate_classes(std::vector<std::array<double, 3>>& dirs, const std::vecto
       for (int i = 0; i < 3; ++i) d[i] -= dot * chroma[j][i];
     }
     const double norm = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-    if (norm > 0.2) dirs[k] = {d[0] / norm, d[1] / norm, d[2] / norm};
+    if (norm > kMinSeparatedNorm) dirs[k] = {d[0] / norm, d[1] / norm, d[2] / norm};
   }
 }
 
@@ -206,7 +215,8 @@ bool Detector::refine(const ImageView& image, const ClassScore& cs, const LedCla
     outline += score_float(row + x0 * bpp, cs.weight_f, rgb) + score_float(row + x1 * bpp, cs.weight_f, rgb);
     n_outline += 2;
   }
-  const double background = std::clamp(outline / std::max(1, n_outline), 0.0, 0.5 * cs.seed / kFixed);
+  const double background =
+      std::clamp(outline / std::max(1, n_outline), 0.0, kMaxBackgroundOfSeed * cs.seed / kFixed);
   const double span = cs.full - background;
   const double low = background + cs.low_fraction * span;
   const double inv_range = 1.0 / std::max(1e-6, (cs.high_fraction - cs.low_fraction) * span);

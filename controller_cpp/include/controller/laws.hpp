@@ -47,8 +47,13 @@ Vec6 ibvs_global_law(const StereoForwardMap& model, const Vec6& q, const Vec4& e
                      const Vec4& udot_t, double kp, const Vec6& w_inv_sqrt);
 // Joints whose model features equal u_t, by damped Gauss–Newton from q_start
 // (for ibvs-local's linearisation at the target); clamped to the limits.
+struct ModelInverse {
+  static constexpr int kIterations = 50;
+  static constexpr double kDampingPx2 = 1e2;      // λ² of the damped least squares, px²/rad²
+  static constexpr double kConvergedPx = 1e-9;    // |u_t − f(q)| at which it stops
+};
 Vec6 model_inverse(const StereoForwardMap& model, const Vec4& u_t, const Vec6& q_start,
-                   int iterations = 50);
+                   int iterations = ModelInverse::kIterations);
 // θ̇ = kp · P e + feed-forward, P = W^{-1/2}(LJ(q_t)W^{-1/2})⁺ fixed at the target.
 Vec6 ibvs_local_law(const Mat64& pinv_at_target, const Vec4& e, const Vec4& udot_t, double kp);
 
@@ -83,6 +88,9 @@ struct PdRbfOutput {
 };
 // τ = Ĵᵀ Rᵀ Kp x̃ − Kd q̇ + Ŵᵀσ(x_s);
 // dŴ/dt = −Kw σ [q̇ − μ Ĵ⁻¹ Rᵀ f(x̃)]ᵀ − κ Kw |x̃| |q̇| Ŵ, f(x̃) = x̃ / (1 + |x̃|).
+// |det Ĵ| below which Ĵ⁻¹ in the Ŵ update is replaced by the pseudo-inverse
+// (Ĵ is singular only with the arm stretched, q2 = 0), m².
+constexpr double kSingularJacobianDet = 1e-9;
 PdRbfOutput pd_rbf_law(const PdRbfParams& p, const Eigen::Vector2d& q, const Eigen::Vector2d& qdot,
                        const Eigen::Vector2d& x_s, const Eigen::Vector2d& x_err, const RbfWeights& w_hat);
 
