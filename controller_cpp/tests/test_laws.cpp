@@ -99,26 +99,117 @@ TEST(PdRbf, ActivationAndCentres) {
                              std::pow((p.centres[4] - p.centres[3])[1] / 20, 2)), 1e-15);
 }
 
-TEST(PdRbf, WeightRateFollowsEq16) {
+// The 2-DOF law against expectations derived without its formulas: the
+// estimated model's image Jacobian R·∂tip/∂q by central differences of the
+// forward kinematics with the estimated lengths, and properties of Eqs. (15)-(16).
+// R is a 35° rotation and Kp anisotropic, so R, Rᵀ and Kp cannot be confused.
+struct PdRbfCase {
   Rig2 r;
   PdRbfParams p = r.settings.params;
-  const Eigen::Vector2d q(0.3, -1.0), qdot(0.2, -0.1), x(80, 15), err(10, -5);
-  RbfWeights w = RbfWeights::Constant(9, 2, 0.01);
-  const PdRbfOutput o = pd_rbf_law(p, q, qdot, x, err, w);
-  const Eigen::VectorXd s = rbf_activation(p, x);
-  const Eigen::Matrix2d j = estimated_jacobian(p, q);
-  const Eigen::Vector2d f = err / (1 + err.norm());
-  const RbfWeights expected = -p.kw * s * (qdot - p.mu * j.inverse() * f).transpose() -
-                              p.kappa * p.kw * err.norm() * qdot.norm() * w;
-  EXPECT_LT((o.weight_rate - expected).norm(), 1e-12);
-  const Eigen::Vector2d tau = j.transpose() * p.kp * err - p.kd * qdot + w.transpose() * s;
-  EXPECT_LT((o.torque - tau).norm(), 1e-12);
-  p.use_rbf = false;
-  const PdRbfOutput pd = pd_rbf_law(p, q, qdot, x, err, w);
+  rig::Vertical2 estimated = r.rig.vertical2;  // the model the law assumes: l̂1, l̂2
+  const Eigen::Vector2d q{0.3, -1.0}, x{80, 15}, err{10, -5};
+
+  PdRbfCase() {
+    p.rotation = Eigen::Rotation2Dd(35 * M_PI / 180).toRotationMatrix();
+    p.kp = Eigen::Vector2d(0.2, 0.35).asDiagonal();
+    estimated.l1 = p.estimated_lengths[0];
+    estimated.l2 = p.estimated_lengths[1];
+  }
+  // Image motion (image axes, m) per joint motion of the estimated model, numerically.
+  Eigen::Matrix2d image_jacobian(const Eigen::Vector2d& at) const {
+    const double h = 1e-6;
+    Eigen::Matrix2d j;
+    for (int i = 0; i < 2; ++i) {
+      const Eigen::Vector2d d = Eigen::Vector2d::Unit(i) * h;
+      j.col(i) = p.rotation * (estimated.tip_plane(at + d) - estimated.tip_plane(at - d)) / (2 * h);
+    }
+    return j;
+  }
+  PdRbfOutput law(const Eigen::Vector2d& qdot, const RbfWeights& w, const Eigen::Vector2d& at) const {
+    return pd_rbf_law(p, at, qdot, x, err, w);
+  }
+};
+
+TEST(PdRbf, PdTorqueIsTheImageSpringThroughTheEstimatedModel) {
+  PdRbfCase c;
+  const RbfWeights zero = RbfWeights::Zero(1 + c.p.centres.size(), 2);
+  // Virtual work: the P torque on joint i is the image-space force Kp x̃ times the
+  // image motion of the tip per unit motion of joint i.
+  const Eigen::Vector2d force = c.p.kp * c.err;
+  const Eigen::Matrix2d j = c.image_jacobian(c.q);
+  const Eigen::Vector2d tau_p = c.law(Eigen::Vector2d::Zero(), zero, c.q).torque;
+  for (int i = 0; i < 2; ++i) EXPECT_NEAR(tau_p[i], force.dot(j.col(i)), 1e-8 * force.norm()) << "joint " << i;
+  // The D term: linear in q̇, −Kd q̇.
+  const Eigen::Vector2d qdot(0.2, -0.1);
+  EXPECT_LT((c.law(qdot, zero, c.q).torque - tau_p + c.p.kd * qdot).norm(), 1e-12);
+  // R matters: the same error seen through R = I gives another torque.
+  PdRbfCase identity;
+  identity.p.rotation.setIdentity();
+  EXPECT_GT((identity.law(Eigen::Vector2d::Zero(), zero, c.q).torque - tau_p).norm(), 0.1 * tau_p.norm());
+  // pd (no RBF): the same torque, and nothing adapts.
+  c.p.use_rbf = false;
+  const PdRbfOutput pd = c.law(qdot, RbfWeights::Constant(zero.rows(), 2, 0.3), c.q);
+  EXPECT_LT((pd.torque - (tau_p - c.p.kd * qdot)).norm(), 1e-12);
   EXPECT_EQ(pd.weight_rate.norm(), 0.0);
-  EXPECT_LT((pd.torque - (j.transpose() * p.kp * err - p.kd * qdot)).norm(), 1e-12);
-  p.torque_limit = {0.01, 0.01};
-  EXPECT_LE(pd_rbf_law(p, q, qdot, x, err, w).torque.cwiseAbs().maxCoeff(), 0.01);
+  c.p.torque_limit = {0.01, 0.01};
+  EXPECT_LE(c.law(qdot, zero, c.q).torque.cwiseAbs().maxCoeff(), 0.01);
+}
+
+TEST(PdRbf, RbfTermAddsTheNetworkOutput) {
+  PdRbfCase c;
+  const int rows = 1 + static_cast<int>(c.p.centres.size());
+  const Eigen::Vector2d qdot(0.2, -0.1);
+  const Eigen::Vector2d base = c.law(qdot, RbfWeights::Zero(rows, 2), c.q).torque;
+  // The bias neuron (row 0) adds its weights as a constant torque.
+  RbfWeights bias = RbfWeights::Zero(rows, 2);
+  bias.row(0) << 0.05, -0.02;
+  EXPECT_LT((c.law(qdot, bias, c.q).torque - base - Eigen::Vector2d(0.05, -0.02)).norm(), 1e-12);
+  // A neuron centred on x_s is fully active.
+  RbfWeights at_x = RbfWeights::Zero(rows, 2);
+  c.p.centres[3] = c.x;
+  at_x.row(4) << -0.04, 0.03;
+  EXPECT_LT((c.law(qdot, at_x, c.q).torque - base - Eigen::Vector2d(-0.04, 0.03)).norm(), 1e-12);
+}
+
+TEST(PdRbf, WeightRateVanishesWhenTheJointsMoveAsTheModelPredicts) {
+  PdRbfCase c;
+  const int rows = 1 + static_cast<int>(c.p.centres.size());
+  const RbfWeights zero = RbfWeights::Zero(rows, 2);
+  // Eq. (16): Ŵ stops changing when q̇ is the joint velocity that, through the
+  // estimated model and R, moves the image point by μ f(x̃), f(x̃) = x̃ / (1 + |x̃|).
+  const Eigen::Vector2d f = c.err / (1 + c.err.norm());
+  const Eigen::Vector2d qdot_star = c.image_jacobian(c.q).inverse() * (c.p.mu * f);
+  const RbfWeights at_star = c.law(qdot_star, zero, c.q).weight_rate;
+  EXPECT_LT(at_star.norm(), 1e-7 * c.p.kw * qdot_star.norm()) << at_star;
+  // Away from it the rate is −Kw σ(x_s) (q̇ − q̇*)ᵀ: the bias row is −Kw (q̇ − q̇*)ᵀ, and
+  // every neuron's row is that times its activation, exp(−Σ((x − c)/p)²).
+  const Eigen::Vector2d dq(0.3, -0.2);
+  const RbfWeights rate = c.law(qdot_star + dq, zero, c.q).weight_rate - at_star;
+  EXPECT_LT((rate.row(0).transpose() + c.p.kw * dq).norm(), 1e-9);
+  for (int j = 1; j < rows; ++j) {
+    const Eigen::Vector2d d = (c.x - c.p.centres[j - 1]).cwiseQuotient(c.p.widths);
+    EXPECT_LT((rate.row(j) - std::exp(-d.squaredNorm()) * rate.row(0)).norm(), 1e-12) << "neuron " << j;
+  }
+  // With R = I the stationary velocity is another one: R enters the update.
+  PdRbfCase identity;
+  identity.p.rotation.setIdentity();
+  EXPECT_GT(identity.law(qdot_star, zero, c.q).weight_rate.norm(), 1e3 * at_star.norm() + 1e-9);
+  // Stretched arm (q2 = 0, Ĵ singular): still a finite update.
+  EXPECT_TRUE(c.law(dq, zero, Eigen::Vector2d(0.3, 0.0)).weight_rate.allFinite());
+}
+
+TEST(PdRbf, WeightsLeakInProportionToErrorAndSpeed) {
+  PdRbfCase c;
+  const int rows = 1 + static_cast<int>(c.p.centres.size());
+  const RbfWeights zero = RbfWeights::Zero(rows, 2), w = RbfWeights::Constant(rows, 2, 0.01);
+  const Eigen::Vector2d qdot(0.2, -0.1);
+  // The σ-modification −κ Kw |x̃| |q̇| Ŵ: linear in Ŵ, zero at rest.
+  const RbfWeights leak = c.law(qdot, w, c.q).weight_rate - c.law(qdot, zero, c.q).weight_rate;
+  EXPECT_LT((leak + c.p.kappa * c.p.kw * c.err.norm() * qdot.norm() * w).norm(), 1e-15);
+  const RbfWeights leak2 = c.law(qdot, 2 * w, c.q).weight_rate - c.law(qdot, zero, c.q).weight_rate;
+  EXPECT_LT((leak2 - 2 * leak).norm(), 1e-15);
+  const Eigen::Vector2d rest = Eigen::Vector2d::Zero();
+  EXPECT_EQ((c.law(rest, w, c.q).weight_rate - c.law(rest, zero, c.q).weight_rate).norm(), 0.0);
 }
 
 // Seed 2's experiment on the rig's dynamics: joint loop 1 kHz, camera 50 Hz
