@@ -194,22 +194,28 @@ std::optional<ControllerOutput> PlanarController::on_status(const rig::joint_sta
   if (last_valid_utime_ == 0 && !features_valid_) return std::nullopt;  // WAITING: no valid features yet
 
   const Eigen::Vector2d error = target_ - last_valid_x_;
-  PlanarSample x{{s.position[0], s.position[1]}, {s.velocity[0], s.velocity[1]}, last_valid_x_, error};
-  const double age = (s.utime - last_valid_utime_) * 1e-6;
   std::int8_t state = rig::controller_status_t::SERVOING;
-  Eigen::Vector2d tau;
-  if (features_valid_ && age <= settings_.stale_after_s) {
-    tau = law_->servo(x, dt);
-  } else {
-    // Hold: PD on the last valid error, decaying, plus the frozen RBF gravity estimate.
-    ++counters_.invalid;
-    state = rig::controller_status_t::HOLDING;
-    x.error = error * std::exp(-std::max(0.0, age) / settings_.hold_decay_s);
-    tau = law_->hold(x);
-  }
+  Eigen::Vector2d tau = torque(s, error, dt, state);
   if (!tau.allFinite()) tau.setZero();
   if (!state_allows_motion(s)) state = rig::controller_status_t::HOLDING;
+  return output(s, state, error, tau, t0);
+}
 
+Eigen::Vector2d PlanarController::torque(const rig::joint_status_t& s, const Eigen::Vector2d& error, double dt,
+                                         std::int8_t& state) {
+  PlanarSample x{{s.position[0], s.position[1]}, {s.velocity[0], s.velocity[1]}, last_valid_x_, error};
+  const double age = (s.utime - last_valid_utime_) * 1e-6;
+  if (features_valid_ && age <= settings_.stale_after_s) return law_->servo(x, dt);
+  // Hold: PD on the last valid error, decaying, plus the frozen RBF gravity estimate.
+  ++counters_.invalid;
+  state = rig::controller_status_t::HOLDING;
+  x.error = error * std::exp(-std::max(0.0, age) / settings_.hold_decay_s);
+  return law_->hold(x);
+}
+
+ControllerOutput PlanarController::output(const rig::joint_status_t& s, std::int8_t state,
+                                          const Eigen::Vector2d& error, const Eigen::Vector2d& tau,
+                                          std::chrono::steady_clock::time_point t0) {
   ControllerOutput out;
   out.has_command = true;
   rig::joint_command_t& c = out.command;

@@ -110,7 +110,8 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   a.stale_after_s = get<double>(s, "stale_after_s", w);
   a.status_stale_after_s = get<double>(s, "status_stale_after_s", w);
   const double fraction = get<double>(s, "velocity_limit_fraction", w);
-  for (int i = 0; i < 6; ++i) a.velocity_limit[i] = fraction * rig.powercube7.joints.at(i).max_velocity;
+  for (int i = 0; i < rig::PowerCube7::kActive; ++i)
+    a.velocity_limit[i] = fraction * rig.powercube7.joints.at(i).max_velocity;
 
   const std::string wk = w + ".ksom";
   const YAML::Node k = section(s, "ksom", w);
@@ -180,7 +181,7 @@ PlanarSettings load_planar_settings(const rig::Rig& rig, const YAML::Node& s) {
   p.max_dt_s = get<double>(s, "max_dt_s", w);
   const double fraction = get<double>(s, "torque_limit_fraction", w);
   PdRbfParams& q = p.params;
-  for (int i = 0; i < 2; ++i) {
+  for (int i = 0; i < rig::Vertical2::kActive; ++i) {
     const auto& j = rig.vertical2.joints.at(i);
     q.torque_limit[i] = fraction * j.max_current * j.torque_constant;
   }

@@ -74,6 +74,11 @@ class PlanarController {
   const Counters& counters() const { return counters_; }
 
  private:
+  // The law's torque, or the hold's (stale or invalid features; sets `state`).
+  Eigen::Vector2d torque(const rig::joint_status_t& s, const Eigen::Vector2d& error, double dt, std::int8_t& state);
+  ControllerOutput output(const rig::joint_status_t& s, std::int8_t state, const Eigen::Vector2d& error,
+                          const Eigen::Vector2d& tau, std::chrono::steady_clock::time_point t0);
+
   PlanarSettings settings_;
   std::string law_name_;
   int joints_;
