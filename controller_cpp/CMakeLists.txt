@@ -4,6 +4,9 @@ add_library(controller_core
   src/stereo_model.cpp
   src/training.cpp
   src/laws.cpp
+  src/law_names.cpp
+  src/arm_laws.cpp
+  src/planar_laws.cpp
   src/analysis.cpp
   src/model_file.cpp
   src/settings.cpp
@@ -18,7 +21,8 @@ add_executable(controller_tests
   tests/test_laws.cpp
   tests/test_model_file.cpp
   tests/test_controller_core.cpp
-  tests/test_ksom_servo.cpp)
+  tests/test_ksom_servo.cpp
+  tests/test_settings.cpp)
 target_link_libraries(controller_tests PRIVATE controller_core GTest::gtest_main)
 gtest_discover_tests(controller_tests TEST_PREFIX "controller." DISCOVERY_TIMEOUT 30)
 

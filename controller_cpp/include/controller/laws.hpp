@@ -6,6 +6,7 @@
 
 #include <Eigen/Dense>
 
+#include <limits>
 #include <vector>
 
 #include "controller/ksom.hpp"
@@ -46,22 +47,30 @@ Vec6 ibvs_global_law(const StereoForwardMap& model, const Vec6& q, const Vec4& e
                      const Vec4& udot_t, double kp, const Vec6& w_inv_sqrt);
 // Joints whose model features equal u_t, by damped Gauss–Newton from q_start
 // (for ibvs-local's linearisation at the target); clamped to the limits.
+struct ModelInverse {
+  static constexpr int kIterations = 50;
+  static constexpr double kDampingPx2 = 1e2;      // λ² of the damped least squares, px²/rad²
+  static constexpr double kConvergedPx = 1e-9;    // |u_t − f(q)| at which it stops
+};
 Vec6 model_inverse(const StereoForwardMap& model, const Vec4& u_t, const Vec6& q_start,
-                   int iterations = 50);
+                   int iterations = ModelInverse::kIterations);
 // θ̇ = kp · P e + feed-forward, P = W^{-1/2}(LJ(q_t)W^{-1/2})⁺ fixed at the target.
 Vec6 ibvs_local_law(const Mat64& pinv_at_target, const Vec4& e, const Vec4& udot_t, double kp);
 
 // ---- 2-DOF (centred image frame x_s, px; robot→image rotation R) -------
+// Filled in by load_planar_settings: the gains from config/controller.yaml,
+// R and the torque limits from config/rigs.
 struct PdRbfParams {
-  Eigen::Matrix2d kp = Eigen::Vector2d(0.2, 0.2).asDiagonal();   // N·m per (m·px) through Ĵᵀ
-  Eigen::Matrix2d kd = Eigen::Vector2d(0.3, 0.3).asDiagonal();   // N·m·s/rad
-  double kw = 1.3, kappa = 1e-4, mu = 0.035;
-  Eigen::Vector2d estimated_lengths{0.105, 0.105};                // l̂1, l̂2, m
+  Eigen::Matrix2d kp = Eigen::Matrix2d::Zero();                    // N·m per (m·px) through Ĵᵀ
+  Eigen::Matrix2d kd = Eigen::Matrix2d::Zero();                    // N·m·s/rad
+  double kw = 0, kappa = 0, mu = 0;                                // Ŵ update of Eq. (16)
+  Eigen::Vector2d estimated_lengths = Eigen::Vector2d::Zero();      // l̂1, l̂2, m
   Eigen::Matrix2d rotation = Eigen::Matrix2d::Identity();          // R(θ), robot → image axes
   std::vector<Eigen::Vector2d> centres;                            // RBF centres, px
-  Eigen::Vector2d widths{30, 20};                                  // p, px per axis
+  Eigen::Vector2d widths = Eigen::Vector2d::Ones();                // p, px per axis
   bool use_rbf = true;                                             // false: the pd law
-  Eigen::Vector2d torque_limit{1e9, 1e9};                          // N·m
+  Eigen::Vector2d torque_limit =                                   // N·m (none unless set)
+      Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
 };
 // Centres evenly spaced on the segment from `first` to `last` (seed 2: 8 from [100, 60] to [-100, -60]).
 std::vector<Eigen::Vector2d> evenly_spaced(const Eigen::Vector2d& first, const Eigen::Vector2d& last, int n);
@@ -79,6 +88,9 @@ struct PdRbfOutput {
 };
 // τ = Ĵᵀ Rᵀ Kp x̃ − Kd q̇ + Ŵᵀσ(x_s);
 // dŴ/dt = −Kw σ [q̇ − μ Ĵ⁻¹ Rᵀ f(x̃)]ᵀ − κ Kw |x̃| |q̇| Ŵ, f(x̃) = x̃ / (1 + |x̃|).
+// |det Ĵ| below which Ĵ⁻¹ in the Ŵ update is replaced by the pseudo-inverse
+// (Ĵ is singular only with the arm stretched, q2 = 0), m².
+constexpr double kSingularJacobianDet = 1e-9;
 PdRbfOutput pd_rbf_law(const PdRbfParams& p, const Eigen::Vector2d& q, const Eigen::Vector2d& qdot,
                        const Eigen::Vector2d& x_s, const Eigen::Vector2d& x_err, const RbfWeights& w_hat);
 
