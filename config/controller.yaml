@@ -21,6 +21,10 @@ powercube7:
   stale_after_s: 0.5
   # ibvs laws need the joints; ARM_STATUS older than this (relative to the features): zero velocity.
   status_stale_after_s: 0.5
+  # The target LED hidden in one camera (the arm in front of it) while the other
+  # still sees it: that camera's last sighting stands in for this long, so the arm
+  # moves on instead of stopping where it hides the LED (0: hold at once).
+  target_memory_s: 0.5
   velocity_limit_fraction: 1.0   # of each joint's max_velocity (config/rigs)
   ksom:
     lattice: [7, 7, 7]

@@ -10,6 +10,7 @@ add_library(controller_core
   src/analysis.cpp
   src/model_file.cpp
   src/settings.cpp
+  src/target_memory.cpp
   src/controller_core.cpp)
 target_include_directories(controller_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(controller_core PUBLIC rig_common rig_lcmtypes Eigen3::Eigen)

@@ -64,7 +64,8 @@ ArmController::ArmController(const rig::Rig& rig, const ArmSettings& settings, s
       law_name_(name(settings.law)),
       joints_(command_joints(rig, "powercube7", kArmServoed)),
       law_(make_arm_law(rig, settings, std::move(model))),
-      target_velocity_(settings.feed_forward_smoothing) {}
+      target_velocity_(settings.feed_forward_smoothing),
+      target_memory_(settings.target_memory_s) {}
 
 void ArmController::on_status(const rig::joint_status_t& status) {
   ++counters_.statuses;
@@ -88,9 +89,11 @@ ArmController::Hold ArmController::check(const rig::vision_features_t& f) const 
   return Hold::none;
 }
 
-ControllerOutput ArmController::on_features(const rig::vision_features_t& f) {
+ControllerOutput ArmController::on_features(const rig::vision_features_t& features) {
   const auto t0 = std::chrono::steady_clock::now();
   ++counters_.features;
+  rig::vision_features_t f = features;
+  if (target_memory_.fill(f) > 0) ++counters_.target_remembered;
   count_gaps(f.seq, last_features_seq_, counters_);
   Vec4 u_c = Vec4::Zero(), u_t = Vec4::Zero();
   if (f.n == kStereoFeatures && f.ee.size() == kStereoFeatures && f.target.size() == kStereoFeatures) {

@@ -119,8 +119,8 @@ class Process {
     s.tx = tx_;
     s.dropped = c.features_gaps;
     s.errors = c.rejected;
-    s.counter_name = {"features", "statuses", "targets", "commands", "holds"};
-    s.counter_value = {c.features, c.statuses, c.targets, c.commands, c.invalid};
+    s.counter_name = {"features", "statuses", "targets", "commands", "holds", "target_remembered"};
+    s.counter_value = {c.features, c.statuses, c.targets, c.commands, c.invalid, c.target_remembered};
     for (const auto& in : inputs) {
       s.counter_name.push_back("undecodable_" + in->channel);
       s.counter_value.push_back(in->undecodable);

@@ -109,6 +109,7 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   a.feed_forward_smoothing = get<double>(s, "feed_forward_smoothing", w);
   a.stale_after_s = get<double>(s, "stale_after_s", w);
   a.status_stale_after_s = get<double>(s, "status_stale_after_s", w);
+  a.target_memory_s = get<double>(s, "target_memory_s", w);
   const double fraction = get<double>(s, "velocity_limit_fraction", w);
   for (int i = 0; i < rig::PowerCube7::kActive; ++i)
     a.velocity_limit[i] = fraction * rig.powercube7.joints.at(i).max_velocity;

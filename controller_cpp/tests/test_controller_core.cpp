@@ -1,6 +1,8 @@
 // The controller process logic on message structs (no LCM transport).
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include "controller/controller_core.hpp"
 #include "controller/planar_dynamics.hpp"
 #include "controller/training.hpp"
@@ -121,6 +123,48 @@ TEST(ArmController, InvalidOrStaleFeaturesCommandZeroVelocity) {
   f.paired = false;
   EXPECT_EQ(c.on_features(f).status.state, +rig::controller_status_t::HOLDING);
   EXPECT_EQ(c.counters().invalid, 3);
+}
+
+// Issue 13: the target LED hidden from one camera by the arm. The last sighting
+// in that camera stands in for target_memory_s (the command equals the one the
+// visible target gave); older than that, or hidden from both cameras, or the
+// end effector hidden: hold, as before.
+TEST(ArmController, TargetHiddenInOneCameraServoesOnItsLastSightingForABoundedTime) {
+  Arm a;
+  ASSERT_GT(a.settings.target_memory_s, 0.0);
+  ArmController c(a.rig, a.with(ArmLawKind::ibvs_global, 1.0));
+  c.on_status(arm_status(990000, a.home, 7));
+  const Vec4 ee = a.forward(a.home), target = ee + Vec4(20, -5, 18, -4);
+  const ControllerOutput seen = c.on_features(features(1000000, 1, ee, target));
+  ASSERT_EQ(seen.status.state, +rig::controller_status_t::SERVOING);
+
+  auto hidden = [&](std::int64_t utime, std::int64_t seq) {
+    auto f = features(utime, seq, ee, target);
+    f.target_valid[1] = false;
+    f.target[2] = f.target[3] = std::numeric_limits<double>::quiet_NaN();
+    return f;
+  };
+  ControllerOutput o = c.on_features(hidden(1033000, 2));
+  EXPECT_EQ(o.status.state, +rig::controller_status_t::SERVOING);
+  for (int i = 0; i < 7; ++i) EXPECT_DOUBLE_EQ(o.command.value[i], seen.command.value[i]) << i;
+  EXPECT_NEAR(o.status.error_norm_px, (target - ee).norm(), 1e-9);
+  EXPECT_EQ(c.counters().target_remembered, 1);
+
+  // the sighting is from t = 0.995 s (the image's time): past the memory, hold
+  const auto late = 995000 + static_cast<std::int64_t>((a.settings.target_memory_s + 0.05) * 1e6) + 5000;
+  o = c.on_features(hidden(late, 3));
+  EXPECT_EQ(o.status.state, +rig::controller_status_t::HOLDING);
+  EXPECT_EQ(Eigen::Map<const Eigen::VectorXd>(o.command.value.data(), 7).norm(), 0.0);
+
+  // a fresh sighting, then the target hidden from both cameras, or the end effector hidden: hold
+  c.on_features(features(late + 33000, 4, ee, target));
+  auto both = hidden(late + 66000, 5);
+  both.target_valid[0] = false;
+  EXPECT_EQ(c.on_features(both).status.state, +rig::controller_status_t::HOLDING);
+  auto ee_hidden = hidden(late + 99000, 6);
+  ee_hidden.ee_valid[0] = false;
+  EXPECT_EQ(c.on_features(ee_hidden).status.state, +rig::controller_status_t::HOLDING);
+  EXPECT_EQ(c.counters().target_remembered, 1);
 }
 
 // Issue 14: the null-space pull uses the measured joints, so the ksom law

@@ -13,6 +13,7 @@
 #include "controller/law_names.hpp"
 #include "controller/planar_laws.hpp"
 #include "controller/settings.hpp"
+#include "controller/target_memory.hpp"
 #include "rig/controller_status_t.hpp"
 #include "rig/joint_command_t.hpp"
 #include "rig/joint_status_t.hpp"
@@ -31,6 +32,7 @@ struct Counters {
   std::int64_t features = 0, statuses = 0, targets = 0, commands = 0;
   std::int64_t features_gaps = 0;    // VISION_FEATURES seq gaps (lost messages)
   std::int64_t invalid = 0;          // inputs that led to a hold (invalid or stale)
+  std::int64_t target_remembered = 0;  // steps servoed on a camera's last target sighting
   std::int64_t rejected = 0;         // malformed inputs (wrong sizes/kinds)
   double step_ns_sum = 0;
 };
@@ -57,6 +59,7 @@ class ArmController {
   int joints_;                        // joints in a command (the rig's; the last ones held)
   std::unique_ptr<ArmLaw> law_;
   TargetVelocity target_velocity_;
+  TargetMemory target_memory_;
   std::optional<rig::joint_status_t> status_;
   std::int64_t last_features_seq_ = -1;
   std::int64_t seq_ = 0;

@@ -18,6 +18,7 @@ struct ArmSettings {           // powercube7
   bool feed_forward = false;
   double feed_forward_smoothing = 0;
   double stale_after_s = 0, status_stale_after_s = 0;
+  double target_memory_s = 0;         // a camera's last target sighting stands in for this long
   Vec6 velocity_limit = Vec6::Zero();    // rad/s, joints 1-6
   TrainingSettings training;             // lattice, weights, schedule, seed
   int snapshot_every = 0;
