@@ -147,6 +147,7 @@ def parse_joints(items: list[dict], where: str) -> list[Joint]:
 class Rig:
     name: str
     path: Path
+    kind: str                  # robot.kind in the rig file: what code branches on, never the rig's name
     robot: Any                 # kinematics.PowerCube7 or kinematics.Vertical2
     cameras: list              # kinematics.Camera, in config order
     tasks: dict[str, Any]
@@ -189,6 +190,6 @@ def load_rig(rig: str | os.PathLike) -> Rig:
     cameras = [kinematics.Camera.from_config(c, f"{where}: cameras[{i}]")
                for i, c in enumerate(_require(data, "cameras", where))]
     workspace = {k: (float(v[0]), float(v[1])) for k, v in data.get("workspace", {}).items()}
-    return Rig(name=name, path=path, robot=robot, cameras=cameras,
+    return Rig(name=name, path=path, kind=kind, robot=robot, cameras=cameras,
                tasks=data.get("tasks", {}), leds=data.get("leds", {}),
                workspace=workspace, image_frame=data.get("image_frame", {}), raw=data)
