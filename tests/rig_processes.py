@@ -1,5 +1,5 @@
 """Starting real rig processes for integration tests, the way the launcher
-does (tools/rigtools/launcher.py), and a small LCM client."""
+does (the process table, tools/rigtools/process_table.py), and a small LCM client."""
 from __future__ import annotations
 
 import time
@@ -10,7 +10,8 @@ import numpy as np
 
 import rig
 from rigcommon.config import REPO_ROOT, lcm_url
-from rigtools.launcher import process_specs
+from rigtools.launcher import default_law
+from rigtools.process_table import process_specs
 from rigtools.procs import ManagedProcess
 
 READY_TIMEOUT_S = 60
@@ -72,7 +73,7 @@ def started(names, rig_name, tmp_path, bus: Bus, law=None, model=None, lcm_url=N
     class Args:
         pass
     args = Args()
-    args.rig, args.law, args.lcm_url = rig_name, law or "ksom", lcm_url
+    args.rig, args.law, args.lcm_url = rig_name, law or default_law(rig_name), lcm_url
     specs = process_specs(args, tmp_path, model)
     procs: list[ManagedProcess] = []
     try:

@@ -2,6 +2,7 @@
 (a second `rig log` on SIM_TRUTH and ARM_STATUS that no injected fault stops)."""
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import time
@@ -16,17 +17,18 @@ from rigtools.messages import read_log
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
 
 
-def children(pid: int) -> dict[str, int]:
-    """Program name (the launcher's process names) -> pid of the launcher's children."""
+def children(pid: int, launched: dict[str, list[str]]) -> dict[str, int]:
+    """Process name -> pid of the launcher's children, told apart by the argv
+    the launcher started each one with (`launched`: rig.json's "processes")."""
     out = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(pid)], capture_output=True, text=True).stdout
     found = {}
     for line in out.splitlines():
-        pid_text, args = line.split(None, 1)
-        for name in ("controller", "vision_proc", "arm_bridge", "sim_arm"):
-            if f"/{name} " in args or args.endswith(f"/{name}"):
+        pid_text, *words = line.split()
+        for name, argv in launched.items():
+            program, *rest = argv[3:] if argv[:2] == ["chrt", "-f"] else argv     # chrt execs the program
+            head = words[:len(words) - len(rest)]          # PROGRAM, or `python PROGRAM` for an entry point
+            if words[len(head):] == rest and Path(program).name in {Path(w).name for w in head}:
                 found[name] = int(pid_text)
-        if " log -o " in args:
-            found["logger"] = int(pid_text)
     return found
 
 
@@ -65,7 +67,8 @@ class RigRun:
                     p.kill()
 
     def pid_of(self, name: str) -> int:
-        found = children(self.proc.pid)
+        launch = self.run_dir / "rig.json"
+        found = children(self.proc.pid, json.loads(launch.read_text())["processes"]) if launch.exists() else {}
         if name not in found:      # the run ended early (a FAULT, a crash): say how
             self.abort()
             out, err = self.proc.communicate()

@@ -8,9 +8,11 @@ import time
 
 import pytest
 
+from rigtools.process_table import names_for
+
 from .rig_run import limit_margin, motion_frames_after, speed_ratio, time_to_rest
 
-VICTIMS = ("controller", "vision_proc", "arm_bridge", "sim_arm", "logger")
+VICTIMS = names_for("powercube7")       # every process of the table
 
 
 @pytest.mark.parametrize("victim", VICTIMS)

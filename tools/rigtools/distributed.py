@@ -1,7 +1,8 @@
 """rig run-distributed: the rig over three "hosts" — network namespaces on one
-bridge (hosts.py): robot runs sim_arm and arm_bridge (the CAN bus stays on its
-loopback), vision runs vision_proc, control runs the controller, the logger
-and the scenario (the launcher itself). LCM crosses the bridge with ttl=1.
+bridge (hosts.py); each process runs on the host its entry in process_table.py
+names: robot runs sim_arm and arm_bridge (the CAN bus stays on its loopback),
+vision runs vision_proc, control runs the controller, the logger and the
+scenario (the launcher itself). LCM crosses the bridge with ttl=1.
 Options are those of `rig run`. Afterwards the run folder gets `links.md`, the
 latency of every host-to-host link measured by one logger per host, and the
 same table is appended to report.md."""
@@ -22,8 +23,7 @@ from rigcommon.config import lcm_url
 from . import launcher
 from .hosts import Hosts
 from .messages import read_log
-
-HOSTS = ("robot", "vision", "control")
+from .process_table import HOSTS, LAUNCHER_HOST, host_log, host_of
 
 
 def add_arguments(parser) -> None:
@@ -34,18 +34,13 @@ def add_arguments(parser) -> None:
                         help="each host receives the others' LCM traffic MS ± JITTER_MS late (e.g. 5:5)")
 
 
-def host_of(process: str) -> str:
-    if process.startswith("logger-"):
-        return process.split("-", 1)[1]
-    return launcher.HOST_OF.get(process, "control")
-
-
 def link_latencies(run_dir: Path) -> dict[tuple[str, str, str], list[float]]:
     """(from host, to host, channel) -> latencies in ms: the receiving host's
     logger time minus the publisher's utime, for the messages stamped when
     published (PROCESS_STATUS of every process, ARM_STATUS of the bridge)."""
     out: dict[tuple[str, str, str], list[float]] = {}
-    logs = {"control": run_dir / "rig.lcmlog.zst", **{h: run_dir / f"rig-{h}.lcmlog.zst" for h in HOSTS if h != "control"}}
+    logs = {LAUNCHER_HOST: run_dir / "rig.lcmlog.zst",
+            **{h: run_dir / host_log(h) for h in HOSTS if h != LAUNCHER_HOST}}
     for to, log in logs.items():
         if not log.exists():
             continue
@@ -114,8 +109,8 @@ def run(args) -> int:
                          f"{1e3 * delay[1]:g} ms late (nftables + rigtools.delay_relay)")
         for name in HOSTS:
             launcher.say(f"host {name}: {hosts.address(name)} (namespace of pid {hosts.holders[name].pid})")
-        argv = hosts.enter("control", str(launcher.VENV_BIN / "rig"), "run", *passthrough, "--lcm-url", url,
-                           *(f"--host={h}={hosts.holders[h].pid}" for h in HOSTS if h != "control"))
+        argv = hosts.enter(LAUNCHER_HOST, str(launcher.VENV_BIN / "rig"), "run", *passthrough, "--lcm-url", url,
+                           *(f"--host={h}={hosts.holders[h].pid}" for h in HOSTS if h != LAUNCHER_HOST))
         inner = subprocess.Popen(argv, env=dict(os.environ, RIG_NETNS="distributed"))
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda s, _f: inner.send_signal(s))

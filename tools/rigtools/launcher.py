@@ -1,8 +1,9 @@
-"""rig run / rig up: start every process in dependency order inside the private
-network namespace, wait for each one's PROCESS_STATUS, run the scenario (run)
-or wait for Ctrl-C (up), then stop everything. If a process dies, stop the
-rest (the bridge first, so the arm halts), say which one and show its last
-output lines, and exit non-zero."""
+"""rig run / rig up: start the processes of the process table (process_table.py)
+in its order inside the private network namespace, wait for each one's
+PROCESS_STATUS, run the scenario (run) or wait for Ctrl-C (up), then stop
+everything by the table's stop ranks. If a process dies, stop the rest (the
+bridge first, so the arm halts), say which one and show its last output
+lines, and exit non-zero."""
 from __future__ import annotations
 
 import argparse
@@ -18,28 +19,20 @@ import lcm
 
 import rig
 from rigcommon import realtime
-from rigcommon.config import REPO_ROOT, ConfigError, channel, lcm_url, load_rig, process_config
+from rigcommon.config import REPO_ROOT, ConfigError, channel, config_dir, lcm_url, load_rig, process_config
 from rigcommon.netns import isolation_problem
 
-from . import prestart
+from . import prestart, process_table
 from .messages import ChannelStats, read_log
 from .models import analyze, ensure_model
+from .process_table import VENV_BIN, realtime_available
 from .procs import ManagedProcess, describe_exit
 from .results import print_results
 from .scenario import Scenario, progress_printer
 from .tasks import TASKS, make_task
 from .timing import windows_for
 
-VENV_BIN = REPO_ROOT / ".venv" / "bin"
-BUILD = REPO_ROOT / "build"
-DEFAULT_LAW = {"powercube7": "ksom", "vertical2": "pd-rbf"}
 READY_TIMEOUT_S = 60.0
-START_ORDER = ("logger", "sim_arm", "arm_bridge", "vision_proc", "controller")
-STOP_ORDER = ("controller", "vision_proc", "arm_bridge", "sim_arm", "logger")
-FAILURE_STOP_ORDER = ("arm_bridge", "controller", "vision_proc", "sim_arm", "logger")
-SIM_RUNS_ON_AFTER_FAILURE_S = 0.5
-# rig run-distributed: the host each process runs on (the rest run on the launcher's, "control").
-HOST_OF = {"sim_arm": "robot", "arm_bridge": "robot", "vision_proc": "vision"}
 
 
 class StopRequested(Exception):
@@ -99,51 +92,6 @@ def new_run_dir(runs_dir: Path) -> Path:
     latest.symlink_to(run_dir.name)
     (run_dir / "rig.pid").write_text(f"{os.getpid()}\n")   # `make spy` enters this process's namespace
     return run_dir
-
-
-def process_specs(args, run_dir: Path, model: Path | None) -> dict[str, ManagedProcess]:
-    url = ["--lcm-url", args.lcm_url] if args.lcm_url else []
-    law = args.law
-    controller = [str(BUILD / "controller_cpp" / "controller"), "--rig", args.rig, "--law", law, *url]
-    if model is not None:
-        controller += ["--model", str(model)]
-    if getattr(args, "feed_forward", False):
-        controller.append("--feed-forward")
-    argv = {
-        "logger": [str(VENV_BIN / "rig"), "log", "-o", str(run_dir / "rig.lcmlog.zst"), *url],
-        "sim_arm": [str(VENV_BIN / "sim_arm"), "--rig", args.rig, *url,
-                    *(["--can-loss", str(args.sim_can_loss)] if getattr(args, "sim_can_loss", 0) else [])],
-        "arm_bridge": [str(VENV_BIN / "arm_bridge"), "--rig", args.rig, "--can-log", str(run_dir / "can.log"), *url],
-        "vision_proc": [str(BUILD / "vision_proc" / "vision_proc"), "--rig", args.rig, *url],
-        "controller": controller,
-    }
-    names = list(START_ORDER)
-    fifo = realtime_available()[0]
-    argv = {name: realtime.command(name, a, fifo) for name, a in argv.items()}
-    hosts = dict(h.split("=", 1) for h in getattr(args, "hosts", []))
-    if hosts:
-        for host, pid in hosts.items():
-            enter = ["nsenter", f"--net=/proc/{pid}/ns/net", "--"]
-            for name, on in HOST_OF.items():
-                if on == host:
-                    argv[name] = enter + argv[name]
-            # One more logger per remote host: what that host received, and when (per-link latency).
-            argv[f"logger-{host}"] = enter + realtime.command("logger", [
-                str(VENV_BIN / "rig"), "log", "--name", f"logger-{host}", "-o",
-                str(run_dir / f"rig-{host}.lcmlog.zst"), *url], fifo)
-            names.insert(1, f"logger-{host}")
-    return {name: ManagedProcess(name, argv[name], run_dir / f"{name}.log") for name in names}
-
-
-_REALTIME: tuple[bool, str] | None = None
-
-
-def realtime_available() -> tuple[bool, str]:
-    """Once per launcher: may the rig's processes run SCHED_FIFO here?"""
-    global _REALTIME
-    if _REALTIME is None:
-        _REALTIME = realtime.available()
-    return _REALTIME
 
 
 def record_realtime(run_dir: Path, procs: dict[str, ManagedProcess]) -> dict:
@@ -234,11 +182,9 @@ class Rig:
                 raise TimeoutError(f"{what} within {READY_TIMEOUT_S:.0f} s")
 
     def start(self, say) -> None:
+        """In start order (process_table), each waited for until it says RUNNING on PROCESS_STATUS."""
         for name, proc in self.procs.items():
-            if name == "controller":
-                # The bridge rejects a controller whose first command follows its
-                # first ARM_STATUS within the start guard (Drake's guard against a
-                # controller left running): start it only after that window.
+            if process_table.entry(name).after_start_guard:
                 self.wait(lambda: self.first_arm_status is not None, "arm_bridge published no ARM_STATUS")
                 self.wait(lambda: time.monotonic() - self.first_arm_status > self.start_guard_s + 0.2,
                           "start guard")
@@ -248,13 +194,11 @@ class Rig:
             self.wait(lambda: proc.pid in self.running,
                       f"{name} did not report RUNNING on PROCESS_STATUS (see {proc.log_path})")
 
-    def stop(self, order=STOP_ORDER) -> None:
-        for name in [*order, *(n for n in self.procs if n not in order)]:
-            if name == "sim_arm" and order is FAILURE_STOP_ORDER:
-                # The simulator stands in for the hardware, which does not stop
-                # with the software: let it run past the module watchdog so the
-                # log shows how the arm came to rest.
-                time.sleep(SIM_RUNS_ON_AFTER_FAILURE_S)
+    def stop(self, failure: bool = False) -> None:
+        """By stop rank (process_table); after a failure the bridge first, so the arm halts."""
+        for name in process_table.stop_order(self.procs, failure):
+            if failure:
+                time.sleep(process_table.entry(name).failure_stop_delay_s)
             self.procs[name].stop()
 
 
@@ -267,8 +211,16 @@ def run(args) -> int:
     return launch(args, with_scenario=True)
 
 
+def default_law(rig_name: str) -> str:
+    """The rig's law in config/controller.yaml (what the controller runs without --law)."""
+    cfg = process_config("controller", rig_name)
+    if "law" not in cfg:
+        raise ConfigError(f"{config_dir() / 'controller.yaml'}: {rig_name}: missing key 'law'")
+    return str(cfg["law"])
+
+
 def launch(args, with_scenario: bool) -> int:
-    args.law = args.law or DEFAULT_LAW[args.rig]
+    args.law = args.law or default_law(args.rig)
     rig_cfg = load_rig(args.rig)
     prestart.check_configs(args)       # a bad configuration stops here: nothing started, no run folder
     try:
@@ -279,7 +231,7 @@ def launch(args, with_scenario: bool) -> int:
     prestart.check_controller(args, model)
     run_dir = new_run_dir(Path(args.runs_dir))
     say(f"run folder {run_dir}")
-    procs = process_specs(args, run_dir, model)
+    procs = process_table.process_specs(args, run_dir, model)
     fifo, why = realtime_available()
     if fifo:
         realtime.raise_self("rig")     # the scenario: TARGET on time, no feature missed
@@ -292,7 +244,7 @@ def launch(args, with_scenario: bool) -> int:
     bus = Rig(procs, lcm_url(args.lcm_url), float(process_config("bridge", args.rig)["start_guard_s"]))
     signal.signal(signal.SIGINT, bus.on_signal)
     signal.signal(signal.SIGTERM, bus.on_signal)
-    results, status, order = [], 0, STOP_ORDER
+    results, status, failure = [], 0, False
     try:
         bus.start(say)
         record_realtime(run_dir, procs)
@@ -312,23 +264,23 @@ def launch(args, with_scenario: bool) -> int:
         print(f"\nrig: {died.proc.name} died ({describe_exit(died.code)}); stopping the rest. "
               f"Last lines of {died.proc.log_path}:", file=sys.stderr)
         print("\n".join("    " + line for line in died.proc.tail().splitlines()), file=sys.stderr)
-        status, order = 1, FAILURE_STOP_ORDER
+        status, failure = 1, True
     except BridgeFaulted as exc:
         print(f"\nrig: arm_bridge reported a fault, the arm is halted: {exc}\n"
               f"rig: stopping; see {procs['arm_bridge'].log_path}", file=sys.stderr)
-        status, order = 1, FAILURE_STOP_ORDER
+        status, failure = 1, True
     except TimeoutError as exc:
         print(f"\nrig: {exc}; stopping", file=sys.stderr)
-        status, order = 1, FAILURE_STOP_ORDER
+        status, failure = 1, True
     except StopRequested:
         status = 130
         print("\nrig: interrupted; stopping", file=sys.stderr)
     except BaseException:
-        order = FAILURE_STOP_ORDER
+        failure = True
         raise
     finally:
         # Whatever happened (a bug in the scenario included), nothing is left running.
-        bus.stop(order)
+        bus.stop(failure)
         realtime.lower_self()
         say(f"stopped; logs in {run_dir}")
     if status:

@@ -1,36 +1,47 @@
 """Checks `rig run` / `rig up` make before starting any process: every
-process's configuration loads with that process's own loader, and the
-controller accepts its KSOM model. A failure raises ConfigError naming the
-file and the problem; nothing has been started and no run folder exists."""
+process's configuration loads with that process's own loader (the `check` of
+its entry in process_table.py), and the controller accepts its KSOM model. A
+failure raises ConfigError naming the file and the problem; nothing has been
+started and no run folder exists."""
 from __future__ import annotations
 
 import subprocess
 from pathlib import Path
 
-from rigcommon.config import ConfigError, config_dir, lcm_url, load_rig, process_config
+from rigcommon.config import ConfigError, lcm_url
+
+from . import process_table
 
 CHECK_TIMEOUT_S = 60.0
 
 
 def check_configs(args) -> None:
-    """sim_arm's and arm_bridge's settings (in-process, their loaders), vision_proc's (--check)."""
-    from arm_bridge.safety import Settings
-    from sim_arm.simulator import SimSettings
-    rig_cfg = load_rig(args.rig)
-    Settings.from_config(process_config("bridge", rig_cfg.name), str(config_dir() / "bridge.yaml"))
-    SimSettings.from_config(process_config("sim", rig_cfg.name), str(config_dir() / "sim.yaml"))
-    lcm_url(args.lcm_url)
-    _run_check(_argv(args, None, "vision_proc"))
+    """Every check that needs no model: in-process loaders (sim_arm, arm_bridge),
+    then the processes that check themselves (vision_proc --check)."""
+    _check(args, None, needs_model=False)
 
 
 def check_controller(args, model: Path | None) -> None:
-    """The controller loads its settings and the model exactly as it will run (--check)."""
-    _run_check(_argv(args, model, "controller"))
+    """The checks that need the model it will use (the controller --check)."""
+    _check(args, model, needs_model=True)
 
 
-def _argv(args, model: Path | None, name: str) -> list[str]:
-    from .launcher import process_specs
-    return process_specs(args, Path("/nonexistent-run-dir"), model)[name].argv + ["--check"]
+def _check(args, model: Path | None, needs_model: bool) -> None:
+    procs = [p for p in process_table.for_rig(args.rig) if p.check is not None and p.check.needs_model == needs_model]
+    for p in procs:
+        if p.check.load is not None:
+            p.check.load(args.rig)
+    if not needs_model:
+        lcm_url(args.lcm_url)
+    for p in procs:
+        if p.check.flag is not None:
+            _run_check(_argv(args, model, p))
+
+
+def _argv(args, model: Path | None, p: process_table.Process) -> list[str]:
+    """The process's argv as the launcher will run it, plus its check flag."""
+    settings = process_table.Settings.of(args, Path("/nonexistent-run-dir"), model)
+    return process_table.command(p, settings, process_table.hosts_of(args)) + [p.check.flag]
 
 
 def _run_check(argv: list[str]) -> None:

@@ -1,8 +1,9 @@
-"""Process replay (openpilot's idea on LCM's file provider): run vision_proc or
-the controller lock-step on the inputs recorded in a log — it reads them
-through `file://...?speed=0`, which never skips an event, and publishes into a
-second, write-mode file instance — then compare its outputs with the outputs
-recorded in the log, field by field with a tolerance."""
+"""Process replay (openpilot's idea on LCM's file provider): run a process
+whose entry in process_table.py has a `replay` (vision_proc, the controller)
+lock-step on the inputs recorded in a log — it reads them through
+`file://...?speed=0`, which never skips an event, and publishes into a second,
+write-mode file instance — then compare its outputs with the outputs recorded
+in the log, field by field with a tolerance."""
 from __future__ import annotations
 
 import json
@@ -12,59 +13,42 @@ import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import lcm
 
 import rig
-from rigcommon.config import REPO_ROOT, channel, load_rig
+from rigcommon.config import RIG_NAMES, channel, load_rig
 
+from . import process_table
 from .messages import decode, read_log
-
-BUILD = REPO_ROOT / "build"
 
 
 @dataclass
 class ReplayConfig:
+    """One process's replay, from its entry in process_table.py for one rig."""
     name: str
     argv: list[str]
     inputs: list[str]
     outputs: list[str]
+    answers: Callable[[object], list[tuple[str, int]]]
     ignore: dict[str, set[str]] = field(default_factory=dict)  # wall-clock fields per output channel
 
     def answered(self, msg) -> list[tuple[str, int]]:
         """The (input channel, seq) pairs an output answers."""
-        raise NotImplementedError
-
-
-class VisionReplay(ReplayConfig):
-    def answered(self, msg):
-        return [(ch, s) for ch, s in zip(self.inputs, msg.source_seq) if s >= 0]
-
-
-class ControllerReplay(ReplayConfig):
-    answers: str = ""
-
-    def answered(self, msg):
-        if isinstance(msg, rig.joint_command_t):
-            return [(self.answers, msg.features_seq)]
-        return []
+        return self.answers(msg)
 
 
 def replay_config(process: str, rig_name: str, law: str | None, model: str | None) -> ReplayConfig:
-    cfg = load_rig(rig_name)
-    if process == "vision_proc":
-        return VisionReplay("vision_proc", [str(BUILD / "vision_proc" / "vision_proc"), "--rig", rig_name],
-                            inputs=[c.channel for c in cfg.cameras], outputs=[channel("features")],
-                            ignore={channel("features"): {"utime", "processing_ns"}})
-    argv = [str(BUILD / "controller_cpp" / "controller"), "--rig", rig_name, "--law", law]
-    if model:
-        argv += ["--model", model]
-    rc = ControllerReplay("controller", argv,
-                          inputs=[channel("features"), channel("status"), channel("target")],
-                          outputs=[channel("command"), channel("controller_status")],
-                          ignore={channel("controller_status"): {"utime", "step_ns"}})
-    rc.answers = channel("status") if rig_name == "vertical2" else channel("features")
-    return rc
+    p = process_table.entry(process)
+    if p is None or p.replay is None:
+        raise ValueError(f"{process} cannot be replayed (only {', '.join(process_table.replayable())})")
+    rig_cfg = load_rig(rig_name)
+    argv = p.argv(process_table.Settings(rig=rig_name, law=law, model=model))
+    inputs = p.replay.inputs(rig_cfg)
+    return ReplayConfig(p.name, argv, inputs=inputs, outputs=[channel(k) for k in p.replay.outputs],
+                        answers=lambda msg: p.replay.answered(msg, inputs, rig_cfg),
+                        ignore={channel(k): set(v) for k, v in p.replay.ignore.items()})
 
 
 def recorded_model(log: Path) -> str:
@@ -80,8 +64,14 @@ def recorded_model(log: Path) -> str:
 
 
 def guess_rig(log) -> str:
+    """The configured rig whose arm has as many joints as the log's ARM_STATUS."""
     for event in read_log(log, channel("status")):
-        return "vertical2" if rig.joint_status_t.decode(event.data).n == 2 else "powercube7"
+        n = rig.joint_status_t.decode(event.data).n
+        matching = [name for name in RIG_NAMES if len(load_rig(name).joints) == n]
+        if len(matching) != 1:
+            raise ValueError(f"{log}: ARM_STATUS has {n} joints, which {'several' if matching else 'no'} "
+                             "configured rigs have; pass --rig")
+        return matching[0]
     raise ValueError(f"{log}: no ARM_STATUS to tell the rig from; pass --rig")
 
 

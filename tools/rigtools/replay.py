@@ -15,6 +15,7 @@ import lcm
 from rigcommon.config import channel, lcm_url
 from rigcommon.netns import require_isolated
 
+from . import process_table
 from .messages import read_log
 
 BRIDGE_PROBE_S = 1.5
@@ -31,7 +32,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--allow-commands", action="store_true",
                         help="publish ARM_COMMAND even when a bridge is alive on the bus")
     parser.add_argument("--lcm-url", help="bus to publish on (default: LCM_DEFAULT_URL or config)")
-    parser.add_argument("--process", choices=["vision_proc", "controller"],
+    parser.add_argument("--process", choices=process_table.replayable(),
                         help="process replay: run this process lock-step on the log and compare outputs")
     parser.add_argument("--rig", help="process replay: rig (default: from the log's ARM_STATUS size)")
     parser.add_argument("--law", help="process replay: controller law (default: from CONTROLLER_STATUS)")

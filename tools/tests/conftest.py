@@ -19,11 +19,12 @@ def recorded_run(tmp_path_factory):
     features, commands, controller and process status, target) and the
     folder real results."""
     from rig_processes import Bus, started, wait_accepting
+    from rigtools.process_table import names_for
 
     run_dir = tmp_path_factory.mktemp("runs") / "20261216-000000"
     run_dir.mkdir()
     bus = Bus()
-    names = ["logger", "sim_arm", "arm_bridge", "vision_proc", "controller"]
+    names = names_for("powercube7")       # every process of the table
     with started(names, "powercube7", run_dir, bus, law="ibvs-global"):
         wait_accepting(bus)
         scenario = subprocess.run([str(REPO_ROOT / ".venv" / "bin" / "rig"), "scenario", "--rig", "powercube7",
