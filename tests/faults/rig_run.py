@@ -20,15 +20,20 @@ RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
 def children(pid: int, launched: dict[str, list[str]]) -> dict[str, int]:
     """Process name -> pid of the launcher's children, told apart by the argv
     the launcher started each one with (`launched`: rig.json's "processes")."""
-    out = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(pid)], capture_output=True, text=True).stdout
     found = {}
-    for line in out.splitlines():
-        pid_text, *words = line.split()
+    for proc in Path("/proc").glob("[0-9]*"):
+        try:
+            if int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1]) != pid:
+                continue
+            words = (proc / "cmdline").read_text().rstrip("\0").split("\0")
+        except (OSError, ValueError, IndexError):
+            continue
+        kid = int(proc.name)
         for name, argv in launched.items():
             program, *rest = argv[3:] if argv[:2] == ["chrt", "-f"] else argv     # chrt execs the program
             head = words[:len(words) - len(rest)]          # PROGRAM, or `python PROGRAM` for an entry point
             if words[len(head):] == rest and Path(program).name in {Path(w).name for w in head}:
-                found[name] = int(pid_text)
+                found[name] = kid
     return found
 
 
