@@ -203,6 +203,7 @@ def parse_camera(cfg: dict, where: str) -> Camera:
 class Rig:
     name: str
     path: Path
+    kind: str                  # robot.kind in the rig file: what code branches on, never the rig's name
     robot: PowerCube7 | Vertical2
     cameras: list[Camera]      # in config order
     tasks: dict[str, Any]
@@ -243,6 +244,6 @@ def load_rig(rig: str | os.PathLike) -> Rig:
     cameras = [parse_camera(c, f"{where}: cameras[{i}]")
                for i, c in enumerate(_require(data, "cameras", where))]
     workspace = {k: (float(v[0]), float(v[1])) for k, v in data.get("workspace", {}).items()}
-    return Rig(name=name, path=path, robot=robot, cameras=cameras,
+    return Rig(name=name, path=path, kind=kind, robot=robot, cameras=cameras,
                tasks=data.get("tasks", {}), leds=data.get("leds", {}),
                workspace=workspace, image_frame=data.get("image_frame", {}), raw=data)
