@@ -105,11 +105,15 @@ def test_the_launcher_runs_each_process_as_its_entry_says(table, rig_name, tmp_p
     wanted = [p for p in entries_for(table, rig_name) if p.host != EVERY_REMOTE_HOST]
     assert list(procs) == [p.name for p in wanted]
     fifo = process_table.realtime_available()[0]
-    prio = process_table.realtime.settings()["fifo_priority"]
+    rt = process_table.realtime.settings()
+    prio = rt["fifo_priority"]
     for p in wanted:
         argv = p.argv(Settings(rig=rig_name, law=launcher.default_law(rig_name), run_dir=tmp_path))
-        chrt = ["chrt", "-f", str(prio[p.realtime])] if fifo and p.realtime in prio else []
-        assert procs[p.name].argv == chrt + argv
+        prefix = []
+        if fifo and p.realtime in prio:     # chrt, or told to raise itself after its start-up
+            prefix = (["env", f"{process_table.realtime.ENV}=1"] if p.realtime in rt["after_start_up"]
+                      else ["chrt", "-f", str(prio[p.realtime])])
+        assert procs[p.name].argv == prefix + argv
 
 
 def test_process_replay_offers_every_process_whose_entry_has_a_replay(table):

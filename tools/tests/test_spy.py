@@ -40,21 +40,26 @@ def test_model_rates_jitter_gaps_staleness_and_undecodable():
     assert fields["task"] == "line" and fields["value"] == "[0, 0.5, 0.1]"
 
 
-def publish_for(seconds, rate=100):
+def publish_until(done: threading.Event, rate=100):
     lc = lcm.LCM(lcm_url())
-    stop = time.monotonic() + seconds
     i = 0
-    while time.monotonic() < stop:
+    while not done.is_set():
         lc.publish("TARGET", target(i, x=0.25))
         i += 1 if i != 40 else 3                          # a gap of 2
         time.sleep(1 / rate)
 
 
 def test_once_reports_live_channels():
-    thread = threading.Thread(target=publish_for, args=(3.0,))
+    # published until the spy has ended: its 2 s of listening start whenever its
+    # start-up (imports) is done, which a loaded machine stretched past a second
+    done = threading.Event()
+    thread = threading.Thread(target=publish_until, args=(done,))
     thread.start()
-    out = subprocess.run([RIG, "spy", "--once", "2", "--json"], capture_output=True, text=True, timeout=30)
-    thread.join()
+    try:
+        out = subprocess.run([RIG, "spy", "--once", "2", "--json"], capture_output=True, text=True, timeout=30)
+    finally:
+        done.set()
+        thread.join()
     rows = {r["channel"]: r for r in json.loads(out.stdout)}
     assert rows["TARGET"]["count"] > 50 and 20 < rows["TARGET"]["hz"] < 200
     assert rows["TARGET"]["type"] == "target_t"
@@ -63,7 +68,8 @@ def test_once_reports_live_channels():
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux not installed")
 def test_terminal_view_shows_fields_and_freezes(tmp_path):
     session = f"rigspy{int(time.time() * 1000) % 100000}"
-    thread = threading.Thread(target=publish_for, args=(6.0,))
+    done = threading.Event()
+    thread = threading.Thread(target=publish_until, args=(done,))
     thread.start()
     subprocess.run(["tmux", "new-session", "-d", "-s", session, "-x", "120", "-y", "40", RIG, "spy"], check=True)
     try:
@@ -85,6 +91,7 @@ def test_terminal_view_shows_fields_and_freezes(tmp_path):
         subprocess.run(["tmux", "send-keys", "-t", session, "q"])
         time.sleep(0.5)
         subprocess.run(["tmux", "kill-session", "-t", session], capture_output=True)
+        done.set()
         thread.join()
 
 
