@@ -359,8 +359,13 @@ class Bridge:
             elif self.words[k] & c.ST_FAULT_MASK or not self.words[k] & c.ST_HOME_OK:
                 problems.append(f"module {mid} ({j.name}) state {c.describe_state(self.words[k])}")
             elif k in not_ok:
-                problems.append(f"module {mid} ({j.name}) reports NOT_OK, state "
-                                f"{c.describe_state(self.words[k])}")
+                # the state word read after the NOT_OK ack may not have come back in its
+                # window: then the word in hand is older than the NOT_OK, and says so
+                age = self.wall_clock() - self.t_state[k]
+                problems.append(f"module {mid} ({j.name}) reports NOT_OK; its state word did not answer "
+                                f"in time (last read {1e3 * age:.0f} ms ago: {c.describe_state(self.words[k])})"
+                                if age > self.s.period else
+                                f"module {mid} ({j.name}) reports NOT_OK, state {c.describe_state(self.words[k])}")
         if problems:
             self._halt_all(S.FAULT, "FAULT: " + "; ".join(problems)
                            + ". All modules halted; send ARM_BRIDGE_REQUEST RESET_FAULT "

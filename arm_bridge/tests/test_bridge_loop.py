@@ -154,6 +154,30 @@ def test_module_error_halts_all_with_clear_message_until_reset_request():
         assert h.wait_status(lambda s: s.command_mode == V).bridge_state == S.OK
 
 
+def test_a_not_ok_ack_whose_state_word_does_not_come_says_the_word_in_hand_is_old():
+    """Module 4 halted behind the bridge's back and its state-word replies lost: the
+    motion acks say NOT_OK, and the FAULT says the state word did not answer instead
+    of passing the last word read (HOME_OK, from before the halt) off as the cause."""
+    with Harness("powercube7", module_timeout_s=0.3) as h:
+        h.past_guard()
+        h.stream([0.2] * 7, 0.1)
+        module = h.mbus.modules[4]
+        handle = module.handle
+
+        def state_word_lost(msg, ready):
+            request = c.decode_request(msg)
+            if isinstance(request, c.GetParam) and request.param == c.P_STATE:
+                return []
+            return handle(msg, ready)
+
+        with h.mbus.lock:
+            module.handle = state_word_lost
+        h.bus.send(c.halt(4).to_message())
+        s = h.wait_status(lambda s: s.bridge_state == S.FAULT)
+        assert "module 4 (joint4) reports NOT_OK; its state word did not answer in time" in s.message, s.message
+        assert "HALTED" not in s.message          # the word in hand predates the halt, and is labelled so
+
+
 def test_module_not_answering_faults():
     with Harness("vertical2", module_timeout_s=0.05) as h:
         h.past_guard()
