@@ -32,6 +32,8 @@ def test_command_wraps_only_listed_processes():
     # the Python loops raise themselves once started (their start-up would fill the RT budget)
     assert realtime.command("arm_bridge", ["x"], True) == ["env", f"{realtime.ENV}=1", "x"]
     assert realtime.command("arm_bridge", ["x"], False) == ["x"]
+    for name in ("controller", "arm_bridge", "ksom_train"):     # what the program runs as, once exec'd
+        assert realtime.program_argv(realtime.command(name, ["x", "-y"], True)) == ["x", "-y"]
     # the hardware stand-in above the driver, the driver above the per-frame work
     assert prio["sim_arm"] > prio["arm_bridge"] > prio["controller"] > prio["rig"] > prio["sim_arm_render"]
     assert "logger" not in prio and prio["sim_arm_render"] > prio["logger_receive"]

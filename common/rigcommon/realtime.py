@@ -72,6 +72,16 @@ def command(name: str, argv: list[str], enabled: bool) -> list[str]:
     return ["chrt", "-f", str(prio), *argv]
 
 
+def program_argv(argv: list[str]) -> list[str]:
+    """What `command` put in front taken off again: the argv the program runs
+    with once `chrt` or `env` has exec'd it."""
+    if argv[:2] == ["chrt", "-f"]:
+        return argv[3:]
+    if argv[:2] == ["env", f"{ENV}=1"]:
+        return argv[2:]
+    return list(argv)
+
+
 def wanted() -> bool:
     """Whether the launcher asked this process (or its parent) to raise itself."""
     return os.environ.get(ENV) == "1"

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 import rig
+from rigcommon import realtime
 from rigcommon.config import REPO_ROOT, load_rig
 from rigtools.messages import read_log
 
@@ -30,7 +31,7 @@ def children(pid: int, launched: dict[str, list[str]]) -> dict[str, int]:
             continue
         kid = int(proc.name)
         for name, argv in launched.items():
-            program, *rest = argv[3:] if argv[:2] == ["chrt", "-f"] else argv     # chrt execs the program
+            program, *rest = realtime.program_argv(argv)     # chrt and env exec the program
             head = words[:len(words) - len(rest)]          # PROGRAM, or `python PROGRAM` for an entry point
             if words[len(head):] == rest and Path(program).name in {Path(w).name for w in head}:
                 found[name] = kid
