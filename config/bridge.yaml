@@ -18,8 +18,8 @@ powercube7:
   poll: [velocity, current]   # parameters polled round-robin (0x41, 0x4D)
   polls_per_cycle: 14         # 7 modules x 2 parameters: every value every cycle
   state_poll_period_s: 0.1    # full state word (0x27) of every module this often (one module at a time)
-  module_watchdog_s: 0.06     # the modules' watchdog timeout (emulated: config/sim.yaml watchdog_timeout);
-                              # refreshed every cycle, so 5 cycles lost in a row before it trips
+  module_watchdog_s: 0.08     # the modules' watchdog timeout (emulated: config/sim.yaml watchdog_timeout);
+                              # refreshed every cycle, so 7 cycles lost in a row before it trips
   max_value_age_s: 0.015      # a published value older than this, or a cycle this late: ARM_STATUS STALE
   startup_timeout_s: 0.1      # per startup request
   startup_retries: 3
@@ -48,7 +48,7 @@ vertical2:
   poll: []
   polls_per_cycle: 0
   state_poll_period_s: 0.1
-  module_watchdog_s: 0.06
+  module_watchdog_s: 0.08
   max_value_age_s: 0.003      # 3 cycles
   startup_timeout_s: 0.1
   startup_retries: 3

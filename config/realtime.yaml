@@ -6,15 +6,20 @@
 # saying so once, when it does not.
 #
 # The emulated modules stand in for hardware, which is never descheduled: the
-# simulator's physics and CAN service run highest, then the bridge's cycle,
+# simulator's CAN service runs highest, then the bridge's cycle, the physics,
 # then the per-frame work of the tracker and the controller, then the
 # scenario (the target generator and judge) and the cameras. Everything not
 # listed stays SCHED_OTHER: the logger's writer and compression threads,
 # reports, model training.
 fifo_priority:
   delay_relay: 85      # fault injection only (rig run-distributed --link-delay): it is the network
-  sim_arm: 82          # its module-bus thread gets +1
+  sim_arm_can: 83      # sim_arm's module-bus thread: the modules answer as hardware does
   arm_bridge: 80
+  sim_arm: 78          # the physics, below the bridge: a physics thread catching up after a lag
+                       # (batches of steps) kept the bridge off both CPUs between the CAN thread's
+                       # frames for 15-33 ms at a time, and the modules' watchdog tripped; a
+                       # starved physics shows as SIM_LAG (the window is invalid), a starved
+                       # bridge as a FAULT
   controller: 60
   vision_proc: 60
   rig: 50              # the launcher: its scenario publishes TARGET and scores the run; its

@@ -11,7 +11,10 @@ powercube7:
   gravity: false
   velocity_motor_torque: 300.0  # N·m per joint (null: k_t * max_current)
   hold_torque: 300.0          # brake torque of a halted/idle module, N·m
-  watchdog_timeout: 0.06      # module watchdog (the rig's choice): a dead bridge stops the arm within 100 ms, s
+  # module watchdog (the rig's choice), s: a dead bridge stops the arm within ~0.1 s, and
+  # a host stall of 50-55 ms (the kernel's real-time budget stopping every FIFO thread
+  # of a full CPU, measured in CI) plus the cycle since the last refresh does not trip it
+  watchdog_timeout: 0.08
   homing_time: 0.05           # homing takes this long (absolute encoders: no motion), s
   start_homed: false          # real modules power up without HOME_OK: the bridge homes them
   bus_bandwidth_model: true   # model the CAN bitrate (config/transport.yaml can.bitrate)
@@ -32,7 +35,7 @@ vertical2:
   gravity: true               # torque-driven: gravity and viscous friction act
   velocity_motor_torque: null # k_t * max_current (5 N·m)
   hold_torque: 20.0
-  watchdog_timeout: 0.06
+  watchdog_timeout: 0.08
   homing_time: 0.05
   start_homed: false
   bus_bandwidth_model: true

@@ -182,7 +182,7 @@ class ModuleBus:
         self._thread.start()
 
     def _run(self) -> None:
-        raise_this_thread(1)      # the modules' CAN service preempts the physics thread (no-op unless FIFO)
+        raise_this_thread("sim_arm_can")   # the modules' CAN service, above the bridge (no-op unless FIFO)
         while not self._stop.is_set():
             try:
                 self.poll(0.005)             # the modules' watchdogs judge silence at this resolution

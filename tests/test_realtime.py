@@ -35,7 +35,8 @@ def test_command_wraps_only_listed_processes():
     for name in ("controller", "arm_bridge", "ksom_train"):     # what the program runs as, once exec'd
         assert realtime.program_argv(realtime.command(name, ["x", "-y"], True)) == ["x", "-y"]
     # the hardware stand-in above the driver, the driver above the per-frame work
-    assert prio["sim_arm"] > prio["arm_bridge"] > prio["controller"] > prio["rig"] > prio["sim_arm_render"]
+    assert prio["sim_arm_can"] > prio["arm_bridge"] > prio["sim_arm"] > prio["controller"] > prio["rig"] \
+        > prio["sim_arm_render"]
     assert "logger" not in prio and prio["sim_arm_render"] > prio["logger_receive"]
 
 

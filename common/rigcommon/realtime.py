@@ -136,14 +136,13 @@ def is_fifo() -> bool:
     return os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR)
 
 
-def raise_this_thread(by: int = 1) -> bool:
-    """A thread of a FIFO process runs `by` above its process (the CAN service)."""
-    if not is_fifo():
+def raise_this_thread(name: str) -> bool:
+    """A thread of a FIFO process at `name`'s own priority (the simulator's CAN service)."""
+    prio = priority_of(name)
+    if not is_fifo() or prio is None:
         return False
-    tid = threading.get_native_id()
-    prio = os.sched_getparam(0).sched_priority + by
     try:
-        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(min(prio, os.sched_get_priority_max(os.SCHED_FIFO))))
+        os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO, os.sched_param(prio))
     except OSError:
         return False
     return True
