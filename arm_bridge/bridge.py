@@ -196,6 +196,10 @@ class Bridge:
         next_t = self.clock()
         while not stop.is_set():
             self.cycle_late = max(0.0, self.clock() - next_t)
+            if self.cycle_late > period:
+                # this process was off the CPU (the whole machine stalled, measured 50-110 ms):
+                # the modules could not answer requests it did not send, so that is not their silence
+                self.last_reply = [t + self.cycle_late for t in self.last_reply]
             self.cycle(deadline=next_t + self.s.ack_wait_fraction * period)
             next_t += period
             now = self.clock()

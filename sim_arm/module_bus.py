@@ -40,6 +40,9 @@ from powercube.canbus import frame_bits
 from rigcommon.realtime import raise_this_thread
 
 
+POLL_S = 0.005      # the bus thread's longest wait for a frame
+ABSENT_S = 0.02     # off the CPU longer than this (beyond POLL_S): the emulator was absent
+
 class ModuleBus:
     def __init__(self, bus: can.BusABC, modules: list, bitrate: int | None = None,
                  clock=time.monotonic, frame_loss: float = 0.0, seed: int = 0):
@@ -70,6 +73,8 @@ class ModuleBus:
         self._n = itertools.count()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self.absences = 0            # times this thread was off the CPU longer than ABSENT_S
+        self.absent_s = 0.0          # the longest of them, s
 
     # ------------------------------------------------------------ loop
     def poll(self, timeout: float = 0.0) -> int:
@@ -183,12 +188,24 @@ class ModuleBus:
 
     def _run(self) -> None:
         raise_this_thread("sim_arm_can")   # the modules' CAN service, above the bridge (no-op unless FIFO)
+        awake = self.clock()
         while not self._stop.is_set():
+            # This thread, the highest of the rig, off the CPU for longer than
+            # ABSENT_S means the whole machine stalled (measured: 50-110 ms, the
+            # kernel's real-time budget or the hypervisor), the bridge with it.
+            now = self.clock()
+            if now - awake > POLL_S + ABSENT_S:
+                self.absences += 1
+                self.absent_s = max(self.absent_s, now - awake - POLL_S)
+                with self.lock:
+                    for module in self.modules.values():
+                        module.excuse(now - awake - POLL_S)
             try:
-                self.poll(0.005)             # the modules' watchdogs judge silence at this resolution
+                self.poll(POLL_S)             # the modules' watchdogs judge silence at this resolution
             except can.CanError as exc:  # one bad datagram must not kill the modules
                 self.malformed["CanError"] += 1
                 self.last_error = str(exc)
+            awake = self.clock()
 
     def stop(self) -> None:
         self._stop.set()
@@ -200,6 +217,7 @@ class ModuleBus:
         """For PROCESS_STATUS."""
         out = {"can_rx": self.rx, "can_tx": self.tx, "can_ignored": self.ignored,
                "can_foreign_module": self.foreign_module, "can_foreign_id": self.foreign_id,
-               "can_send_errors": self.send_errors, "can_lost_injected": self.lost}
+               "can_send_errors": self.send_errors, "can_lost_injected": self.lost,
+               "can_service_absences": self.absences}
         out.update({f"can_malformed_{k}": v for k, v in self.malformed.items()})
         return out

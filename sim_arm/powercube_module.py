@@ -170,6 +170,12 @@ class EmulatedModule:
             self._watchdog_armed = False
             self._halt(c.ST_ERROR | c.ST_COMM_ERROR)
 
+    def excuse(self, absent: float) -> None:
+        """The emulator itself was not running for `absent` s (descheduled with the
+        whole machine): a real module, which never stops, would have heard the
+        refreshes the bridge sent meanwhile, so that time is not the bridge's silence."""
+        self._last_refresh += absent
+
     def _halt(self, extra_flags: int = 0) -> None:
         self.flags |= c.ST_HALTED | extra_flags
         self.mode = "idle"

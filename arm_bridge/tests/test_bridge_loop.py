@@ -2,6 +2,7 @@
 import math
 import time
 
+import numpy as np
 import pytest
 
 import rig
@@ -25,12 +26,18 @@ def test_moves_each_joint_by_velocity_and_by_current(rig_name):
         assert first.command_mode == 0 and first.last_command_seq == -1
         h.past_guard()
         start = list(h.wait_status(lambda s: True).position)
+        first = len(h.statuses)
         h.stream([0.5] * n, 0.4)
         s = h.wait_status(lambda s: s.command_mode == V)
         assert s.bridge_state == S.OK and s.command_applied == pytest.approx([0.5] * n)
+        # the measured velocity over the second half of the stream: one status's estimate
+        # (acks' positions over velocity_window_s) jitters with this harness's joint thread,
+        # which shares one interpreter with the bridge (single values of 0.36 seen under load)
+        moving = [m for m in h.statuses[first:] if m.command_mode == V]
+        moving = moving[len(moving) // 2:]
         for k in range(n):
             assert s.position[k] - start[k] > 0.1, f"joint {k + 1} did not move"
-            assert s.velocity[k] == pytest.approx(0.5, abs=0.1)
+            assert float(np.median([m.velocity[k] for m in moving])) == pytest.approx(0.5, abs=0.1)
         h.stream([0.0] * n, 0.2)
         mid = list(h.wait_status(lambda s: True).position)
         h.stream([-0.05] * n, 0.3, mode=T)                       # torque → current = τ / k_t
