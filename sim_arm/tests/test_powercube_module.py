@@ -230,3 +230,17 @@ def test_malformed_frame_raises_decode_error():
         nan = bytes([c.CMD_SET_MOTION, c.FVEL_EXT]) + struct.pack("<f", math.nan)
         r.m.handle(c.Frame(ids.set_id(3), nan).to_message(), 0.0)
     assert not math.isnan(r.m.drive.velocity)
+
+
+def test_watchdog_excuses_the_time_the_emulator_itself_was_away():
+    """The emulator off the CPU (the whole machine stalled) for 50 ms: a real
+    module would have kept hearing the bus, so those 50 ms are not silence;
+    the watchdog trips 50 ms later than it would have, and not at all before."""
+    r = Rig(watchdog_timeout=0.1)
+    r.send(c.watchdog_refresh())
+    r.send(c.set_motion(3, c.FVEL_EXT, 0.2))
+    r.m.excuse(0.05)
+    r.run(0.14)
+    assert not r.state() & c.ST_COMM_ERROR
+    r.run(0.03)
+    assert r.state() & c.ST_COMM_ERROR
