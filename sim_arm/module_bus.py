@@ -41,7 +41,7 @@ from rigcommon.realtime import raise_this_thread
 
 
 POLL_S = 0.005      # the bus thread's longest wait for a frame
-ABSENT_S = 0.02     # off the CPU longer than this (beyond POLL_S): the emulator was absent
+ABSENT_S = 0.02     # back from a wait later than asked by more than this: the emulator was absent
 
 class ModuleBus:
     def __init__(self, bus: can.BusABC, modules: list, bitrate: int | None = None,
@@ -87,7 +87,9 @@ class ModuleBus:
             wait = end - now
             if self._due:
                 wait = min(wait, self._next_send() - now)
+            asleep = self.clock()
             msg = self.bus.recv(timeout=max(0.0, wait))
+            self._excuse_absence(self.clock() - asleep - max(0.0, wait))
             if msg is not None and self.frame_loss and self._loss_rng.random() < self.frame_loss:
                 self.lost += 1
                 continue
@@ -101,6 +103,19 @@ class ModuleBus:
             if self.clock() >= end:
                 self._send_due()
                 return handled
+
+    def _excuse_absence(self, overslept: float) -> None:
+        """This thread, the highest of the rig, back later than it asked by more than
+        ABSENT_S: the whole machine stalled (measured: 50-110 ms, the kernel's
+        real-time budget or the hypervisor), the bridge with it. Excused before
+        `heard_until` moves past the stall, so no watchdog judges it as silence."""
+        if overslept <= ABSENT_S:
+            return
+        self.absences += 1
+        self.absent_s = max(self.absent_s, overslept)
+        with self.lock:
+            for module in self.modules.values():
+                module.excuse(overslept)
 
     def dispatch(self, msg: can.Message) -> int:
         """Handle one received frame (replies queued or sent); returns 1 if handled."""
@@ -188,24 +203,12 @@ class ModuleBus:
 
     def _run(self) -> None:
         raise_this_thread("sim_arm_can")   # the modules' CAN service, above the bridge (no-op unless FIFO)
-        awake = self.clock()
         while not self._stop.is_set():
-            # This thread, the highest of the rig, off the CPU for longer than
-            # ABSENT_S means the whole machine stalled (measured: 50-110 ms, the
-            # kernel's real-time budget or the hypervisor), the bridge with it.
-            now = self.clock()
-            if now - awake > POLL_S + ABSENT_S:
-                self.absences += 1
-                self.absent_s = max(self.absent_s, now - awake - POLL_S)
-                with self.lock:
-                    for module in self.modules.values():
-                        module.excuse(now - awake - POLL_S)
             try:
                 self.poll(POLL_S)             # the modules' watchdogs judge silence at this resolution
             except can.CanError as exc:  # one bad datagram must not kill the modules
                 self.malformed["CanError"] += 1
                 self.last_error = str(exc)
-            awake = self.clock()
 
     def stop(self) -> None:
         self._stop.set()
