@@ -43,6 +43,7 @@ from rigcommon.realtime import raise_this_thread
 POLL_S = 0.005      # the bus thread's longest wait for a frame
 ABSENT_S = 0.02     # back from a wait later than asked by more than this: the emulator was absent
 
+
 class ModuleBus:
     def __init__(self, bus: can.BusABC, modules: list, bitrate: int | None = None,
                  clock=time.monotonic, frame_loss: float = 0.0, seed: int = 0):
