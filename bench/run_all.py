@@ -71,6 +71,12 @@ class Bench:
         self.runs.append(result)
 
 
+# What limits the logger when it misses a rate (measured 2026-12-16: met on a quiet
+# machine, missed at a load average of 8, where the plain log lost too).
+LOGGER_LIMIT = ("the logger's receive thread descheduled longer than its socket buffer lasts under other "
+                "load on the 2 cores")
+
+
 def rig_bench(condition: str, extra: list[str]) -> Bench:
     """The whole rig, figures from its own log (bench/bench_rig.py); idle and loaded side by side."""
     ms, hz, x = "ms", "Hz", "×"
@@ -149,15 +155,11 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
             Figure("frames_mb_s", "the same in MB/s", "MB/s"),
             Figure("zstd_small_step", "compressed log (default): highest step of small messages kept with zero "
                    "loss (asked rate)", "msg/s", (">=", 80000),
-                   "the logger's receive thread descheduled longer than its socket buffer lasts under other "
-                   "load on the 2 cores (the plain log lost there too, at higher rates; not yet measured on a "
-                   "quiet machine)"),
+                   LOGGER_LIMIT),
             Figure("zstd_small_msgs_per_s", "the same, rate the publisher achieved", "msg/s"),
             Figure("zstd_frames_step", "compressed log (default): highest step of 320×240 RGB frames kept with "
                    "zero loss (asked rate)", "frames/s", (">=", 1920),
-                   "the logger's receive thread descheduled longer than its socket buffer lasts under other "
-                   "load on the 2 cores (the plain log lost there too, at higher rates; not yet measured on a "
-                   "quiet machine)"),
+                   LOGGER_LIMIT),
             Figure("zstd_frames_per_s", "the same, rate the publisher achieved", "frames/s"),
             Figure("zstd_frames_mb_s", "the same in MB/s", "MB/s"),
             Figure("zstd_frames_ratio", "compression ratio of the bench's frames (a repeating pattern: an upper "

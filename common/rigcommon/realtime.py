@@ -90,12 +90,7 @@ def wanted() -> bool:
 def enter(name: str) -> bool:
     """Start-up done: this thread (and what it starts from now on) at `name`'s FIFO
     priority, memory locked; a no-op unless the launcher asked for it."""
-    if not wanted():
-        return False
-    prio = priority_of(name)
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-    except OSError:
+    if not (wanted() and raise_thread(0, name)):     # 0: the calling thread
         return False
     lock_memory()
     return True
@@ -138,14 +133,7 @@ def is_fifo() -> bool:
 
 def raise_this_thread(name: str) -> bool:
     """A thread of a FIFO process at `name`'s own priority (the simulator's CAN service)."""
-    prio = priority_of(name)
-    if not is_fifo() or prio is None:
-        return False
-    try:
-        os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO, os.sched_param(prio))
-    except OSError:
-        return False
-    return True
+    return is_fifo() and raise_thread(threading.get_native_id(), name)
 
 
 def become(name: str) -> None:
