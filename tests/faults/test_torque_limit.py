@@ -52,7 +52,10 @@ def test_torque_mode_stops_inside_the_margin_under_load(tmp_path, fault_row):
     faults = sum(1 for s in statuses if s.bridge_state == rig.joint_status_t.FAULT)
     lowest = float(q2.min()) if q2.size else float("nan")
     inside = lowest - joint.min                      # > 0: the soft limit was never reached
-    reached_margin = lowest < joint.min + margin     # it did get to the limit's margin band
+    # it did get to the limit's margin band: the wall holds it at the band's edge, so within 0.5°
+    # of it counts (measured: 4.98° inside with the bridge below the physics thread, 5.00° with
+    # it above, CI 2026-12-16)
+    reached_margin = lowest < joint.min + margin + math.radians(0.5)
     ok = bool(q2.size) and beyond == 0 and faults == 0 and inside > 0 and reached_margin
     fault_row("torque mode driven into a joint limit, one core busy",
               f"vertical2 joint 2 pushed outwards at {-push} N·m (plus gravity) for 4 s, a Python busy loop "
