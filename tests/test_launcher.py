@@ -67,3 +67,39 @@ def test_scenario_runs_against_a_rig_that_is_up(tmp_path):
     (r,) = json.loads((tmp_path / "results.json").read_text())
     assert r["task"] == "positioning" and r["law"] == "ibvs-global" and r["final_error_px"] <= 0.5, r
 
+
+
+def test_a_second_rig_on_the_machine_is_refused_while_the_first_runs(tmp_path):
+    proc = start_up(tmp_path / "first")
+    try:
+        second = subprocess.run([RIG, "run", "--rig", "powercube7", "--law", "ibvs-global", "--task", "positioning",
+                                 "--runs-dir", str(tmp_path / "second")], capture_output=True, text=True, timeout=120)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
+    assert second.returncode == 2, second.stdout[-2000:] + second.stderr[-2000:]
+    assert f"another rig is running on this machine (pid {proc.pid}, run folder" in second.stderr, second.stderr
+    assert not (tmp_path / "second").exists()          # refused before anything was started or written
+
+
+def test_the_machine_lock_dies_with_its_holder(tmp_path):
+    """flock(2): a launcher killed by SIGKILL leaves no stale lock behind."""
+    lock = tmp_path / "rig.lock"
+    env = dict(os.environ, RIG_MACHINE_LOCK=str(lock))
+    holder = subprocess.Popen([str(REPO_ROOT / ".venv" / "bin" / "python"), "-c",
+                               "import time; from rigtools.machine_lock import MachineLock\n"
+                               "MachineLock().acquire(); print('held', flush=True); time.sleep(600)"],
+                              env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        refused = subprocess.run([RIG, "run", "--rig", "powercube7", "--law", "ibvs-global", "--task", "positioning",
+                                  "--runs-dir", str(tmp_path / "runs")], env=env, capture_output=True, text=True,
+                                 timeout=120)
+        assert refused.returncode == 2 and f"(pid {holder.pid}, since " in refused.stderr, refused.stderr
+    finally:
+        holder.kill()
+        holder.wait()
+    from rigtools.machine_lock import MachineLock
+    again = MachineLock(lock)
+    again.acquire()                        # would raise ConfigError if the dead holder still held it
+    again.release()

@@ -23,6 +23,7 @@ from rigcommon.config import REPO_ROOT, ConfigError, channel, config_dir, lcm_ur
 from rigcommon.netns import isolation_problem
 
 from . import prestart, process_table
+from .machine_lock import MachineLock
 from .messages import ChannelStats, read_log
 from .models import analyze, ensure_model
 from .process_table import VENV_BIN, realtime_available
@@ -223,6 +224,15 @@ def launch(args, with_scenario: bool) -> int:
     args.law = args.law or default_law(args.rig)
     rig_cfg = load_rig(args.rig)
     prestart.check_configs(args)       # a bad configuration stops here: nothing started, no run folder
+    lock = MachineLock()
+    lock.acquire()                     # a second rig on the machine stops here too
+    try:
+        return _launch_locked(args, with_scenario, rig_cfg, lock)
+    finally:
+        lock.release()
+
+
+def _launch_locked(args, with_scenario: bool, rig_cfg, lock: MachineLock) -> int:
     try:
         model = ensure_model(args.rig, say) if args.law == "ksom" and not args.model else (
             Path(args.model) if args.model else None)
@@ -230,6 +240,7 @@ def launch(args, with_scenario: bool) -> int:
         raise ConfigError(str(exc)) from None
     prestart.check_controller(args, model)
     run_dir = new_run_dir(Path(args.runs_dir))
+    lock.note_run_dir(run_dir)
     say(f"run folder {run_dir}")
     procs = process_table.process_specs(args, run_dir, model)
     fifo, why = realtime_available()
