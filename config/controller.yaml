@@ -52,6 +52,16 @@ powercube7:
                                  # under 5 ± 5 ms link delay against 0.03 px without) ...
       integral_leak_s: 10        # ... leaking with this time constant (0: no leak) ...
       integral_limit: 5          # ... and clamped to ± this, px·s
+    # On-line refinement of the servo map while servoing (`controller --learn FILE`,
+    # `rig run --learn FILE`; off otherwise): seed 1's Eq. (27) step with measured
+    # pairs — Δu of the tip features between two images, Δθ of the joints at those
+    # images' times (ARM_STATUS), its null-space part removed.
+    learn:
+      rate: 0.25                 # η in (0, 1): fraction of the residual removed per update
+      min_du_px: 2.0             # pairs with |Δu| below this are not learnt from (tracker noise ≈ 0.03 px)
+      max_change: 0.2            # per update, a node's Ā changes by at most this fraction (Frobenius)
+      min_eigenvalue: 0.2        # refused if a node's task eigenvalues (its Ḡ × new Ā) fall below this
+      max_span_s: 0.5            # a pair spans at most this long; else it starts again
     training:
       patterns: 500000
       seed: 3                    # judged over seeds 1-6, see controller_cpp/README.md

@@ -11,6 +11,7 @@ add_library(controller_core
   src/model_file.cpp
   src/settings.cpp
   src/target_memory.cpp
+  src/joint_history.cpp
   src/controller_core.cpp)
 target_include_directories(controller_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(controller_core PUBLIC rig_common rig_lcmtypes Eigen3::Eigen)
@@ -23,6 +24,7 @@ add_executable(controller_tests
   tests/test_model_file.cpp
   tests/test_controller_core.cpp
   tests/test_ksom_servo.cpp
+  tests/test_ksom_refine.cpp
   tests/test_settings.cpp)
 target_link_libraries(controller_tests PRIVATE controller_core GTest::gtest_main)
 gtest_discover_tests(controller_tests TEST_PREFIX "controller." DISCOVERY_TIMEOUT 30)

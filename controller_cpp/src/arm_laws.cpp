@@ -13,13 +13,36 @@ std::unique_ptr<KsomModel> required(std::unique_ptr<KsomModel> model) {
 
 }  // namespace
 
-KsomLaw::KsomLaw(std::unique_ptr<KsomModel> model, double servo_sigma, const KsomServoOptions& options, double kp)
+KsomLaw::KsomLaw(std::unique_ptr<KsomModel> model, double servo_sigma, const KsomServoOptions& options, double kp,
+                 const KsomLearning& learning)
     : model_(required(std::move(model))),
       map_(*model_, servo_sigma, options.null_rank),
       options_(options),
-      kp_(kp) {}
+      kp_(kp),
+      learning_(learning) {
+  if (learning.on && options.null_rank < 1)
+    throw std::invalid_argument("ksom --learn needs null_rank >= 1 (the projector that removes self-motion)");
+}
+
+void KsomLaw::learn(const ArmSample& x) {
+  if (!x.q_image) return;
+  const bool fresh = have_anchor_ && x.image_utime > anchor_utime_ &&
+                     (x.image_utime - anchor_utime_) * 1e-6 <= learning_.max_span_s;
+  if (fresh) {
+    const Vec4 du = x.u_c - anchor_u_;
+    if (du.norm() < learning_.refine.min_du_px) return;   // keep the anchor until the features moved enough
+    const RefineOutcome r = map_.refine(x.u_c, winner_, options_, du, *x.q_image - anchor_q_, learning_.refine);
+    if (r == RefineOutcome::accepted) ++refinements_;
+    if (r == RefineOutcome::not_positive) ++refusals_;
+  }
+  have_anchor_ = true;
+  anchor_u_ = x.u_c;
+  anchor_q_ = *x.q_image;
+  anchor_utime_ = x.image_utime;
+}
 
 ArmStep KsomLaw::step(const ArmSample& x) {
+  if (learning_.on) learn(x);
   const double dt =
       previous_utime_ < 0 ? 0.0 : std::clamp((x.utime - previous_utime_) * 1e-6, 0.0, kMaxIntegralStepS);
   previous_utime_ = x.utime;
@@ -30,6 +53,7 @@ ArmStep KsomLaw::step(const ArmSample& x) {
 }
 
 void KsomLaw::hold() {
+  have_anchor_ = false;   // the arm stopped: the next pair starts here
   winner_ = -1;
   integral_.setZero();
   previous_utime_ = -1;
@@ -73,7 +97,8 @@ void TargetVelocity::reset() {
 std::unique_ptr<ArmLaw> make_arm_law(const rig::Rig& rig, const ArmSettings& s, std::unique_ptr<KsomModel> model) {
   switch (s.law) {
     case ArmLawKind::ksom:
-      return std::make_unique<KsomLaw>(std::move(model), s.servo_sigma, s.servo, s.kp);
+      return std::make_unique<KsomLaw>(std::move(model), s.servo_sigma, s.servo, s.kp,
+                                       KsomLearning{s.learn, s.refine, s.learn_max_span_s});
     case ArmLawKind::ibvs_global:
       return std::make_unique<IbvsLaw>(rig, IbvsLaw::Interaction::current, s.ibvs_weights, s.kp, s.relinearize_px);
     case ArmLawKind::ibvs_local:

@@ -65,7 +65,8 @@ ArmController::ArmController(const rig::Rig& rig, const ArmSettings& settings, s
       joints_(command_joints(rig, "powercube7", kArmServoed)),
       law_(make_arm_law(rig, settings, std::move(model))),
       target_velocity_(settings.feed_forward_smoothing),
-      target_memory_(settings.target_memory_s) {}
+      target_memory_(settings.target_memory_s),
+      ksom_(dynamic_cast<const KsomLaw*>(law_.get())) {}
 
 void ArmController::on_status(const rig::joint_status_t& status) {
   ++counters_.statuses;
@@ -74,6 +75,12 @@ void ArmController::on_status(const rig::joint_status_t& status) {
     return;
   }
   status_ = status;
+  joint_history_.add(status.utime, Eigen::Map<const Vec6>(status.position.data()));
+}
+
+std::optional<KsomModel> ArmController::refined_model() const {
+  if (!ksom_ || !settings_.learn) return std::nullopt;
+  return ksom_->refined_model();
 }
 
 ArmController::Hold ArmController::check(const rig::vision_features_t& f) const {
@@ -123,7 +130,16 @@ ArmStep ArmController::servo(const rig::vision_features_t& f, const Vec4& u_c, c
   const Vec4& velocity = target_velocity_.update(u_t, f.utime);
   Vec6 q;
   if (status_) q = Eigen::Map<const Vec6>(status_->position.data());
-  return law_->step({f.utime, u_c, u_t, settings_.feed_forward ? velocity : Vec4::Zero(), status_ ? &q : nullptr});
+  std::int64_t image_utime = 0;   // the stereo pair's mean source time
+  for (auto t : f.source_utime) image_utime += t / kStereoCameras;
+  const std::optional<Vec6> q_image = joint_history_.at(image_utime);
+  const ArmStep step = law_->step({f.utime, u_c, u_t, settings_.feed_forward ? velocity : Vec4::Zero(),
+                                   status_ ? &q : nullptr, image_utime, q_image ? &*q_image : nullptr});
+  if (ksom_) {
+    counters_.refinements = ksom_->refinements();
+    counters_.refinements_refused = ksom_->refusals();
+  }
+  return step;
 }
 
 ControllerOutput ArmController::output(const rig::vision_features_t& f, std::int8_t state, const Vec4& error,

@@ -7,10 +7,13 @@
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <filesystem>
 #include <functional>
 #include <iostream>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
+#include <string>
+#include <system_error>
 #include <vector>
 
 #include "controller/cli.hpp"
@@ -40,6 +43,9 @@ Settings: config/controller.yaml (<rig>.*).
   --ksom-paper          the paper-literal ksom law (winner's precomputed ΣhA, no
                         null-space pull), whatever config's ksom.servo says
   --null-gain K         ksom null-space pull gain K_n, s^-1 (0: off; default from config)
+  --learn FILE          ksom: refine the map on-line while servoing (config ksom.learn) and
+                        write the refined model to FILE (a new file, not --model) every 10 s
+                        and at exit; `--model FILE` later servos with it
   --lcm-url URL         LCM URL to subscribe on (default: LCM_DEFAULT_URL or config/transport.yaml)
   --publish-url URL     publish on another LCM instance (e.g. file:///out.lcmlog?mode=w)
   --check               load and check the configuration and the model, then exit (0: fine)
@@ -97,6 +103,7 @@ class Input {
 class Process {
  public:
   Process(lcm::LCM& in, lcm::LCM& out, const std::string& rig_name) : in_(in), out_(out), rig_name_(rig_name) {}
+  bool learning = false;   // --learn: the refinement's counters too
 
   void publish(const ControllerOutput& o) {
     if (o.has_command) {
@@ -121,6 +128,10 @@ class Process {
     s.errors = c.rejected;
     s.counter_name = {"features", "statuses", "targets", "commands", "holds", "target_remembered"};
     s.counter_value = {c.features, c.statuses, c.targets, c.commands, c.invalid, c.target_remembered};
+    if (learning) {
+      s.counter_name.insert(s.counter_name.end(), {"refinements", "refinements_refused"});
+      s.counter_value.insert(s.counter_value.end(), {c.refinements, c.refinements_refused});
+    }
     for (const auto& in : inputs) {
       s.counter_name.push_back("undecodable_" + in->channel);
       s.counter_value.push_back(in->undecodable);
@@ -157,7 +168,7 @@ auto law_from_option(const std::string& law, FromName from_name, const std::stri
 
 int run(int argc, char** argv) {
   std::string rig_name, law, model_path, kp_opt, lcm_url_opt, publish_url;
-  std::string null_gain_opt;
+  std::string null_gain_opt, learn_path;
   bool feed_forward = false, check = false, ksom_paper = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -174,6 +185,7 @@ int run(int argc, char** argv) {
                take_option(argc, argv, i, "--model", &model_path) || take_option(argc, argv, i, "--kp", &kp_opt) ||
                take_option(argc, argv, i, "--lcm-url", &lcm_url_opt) ||
                take_option(argc, argv, i, "--null-gain", &null_gain_opt) ||
+               take_option(argc, argv, i, "--learn", &learn_path) ||
                take_option(argc, argv, i, "--publish-url", &publish_url)) {
     } else {
       throw UsageError("unknown argument '" + a + "' (see --help)");
@@ -186,6 +198,7 @@ int run(int argc, char** argv) {
   std::string ksom_detail, law_name;
   std::unique_ptr<ArmController> arm;
   std::unique_ptr<PlanarController> planar;
+  ModelMetadata model_meta;
   if (rig.kind == "powercube7") {
     ArmSettings s = load_arm_settings(rig, section);
     if (!law.empty()) s.law = law_from_option(law, arm_law_from_name, arm_law_names(), rig);
@@ -208,16 +221,25 @@ int run(int argc, char** argv) {
         throw UsageError("law ksom needs --model FILE (a model written by ksom_train; `rig run` trains and caches one "
                          "under build/models/)");
       const std::string& path = model_path;
-      model = std::make_unique<KsomModel>(load_model_for(path, rig.name, rig::config_hash(rig.name)));
+      model = std::make_unique<KsomModel>(load_model_for(path, rig.name, rig::config_hash(rig.name), &model_meta));
       const Lattice& want = s.training.lattice;
       if (!(model->lattice == want))
         throw ModelFileError("KSOM model file " + path + ": trained on a " + lattice_text(model->lattice) +
                              " lattice, but config/controller.yaml " + rig.name + ".ksom.lattice is " +
                              lattice_text(want) + " (retrain with ksom_train)");
     }
+    if (!learn_path.empty()) {
+      if (s.law != ArmLawKind::ksom) throw UsageError("--learn refines a KSOM map: it needs law ksom");
+      std::error_code ec;
+      if (std::filesystem::equivalent(learn_path, model_path, ec))
+        throw UsageError("--learn " + learn_path + " is the --model file: the refined model goes to a new file");
+      s.learn = true;
+      ksom_detail += ", learning into " + learn_path;
+    }
     law_name = name(s.law);
     arm = std::make_unique<ArmController>(rig, s, std::move(model));
   } else {
+    if (!learn_path.empty()) throw UsageError("--learn refines a KSOM map: rig " + rig.name + " has none");
     PlanarSettings s = load_planar_settings(rig, section);
     if (!law.empty()) s.law = law_from_option(law, planar_law_from_name, planar_law_names(), rig);
     law_name = name(s.law);
@@ -243,6 +265,7 @@ int run(int argc, char** argv) {
   proc.command_channel = rig::channel("command");
   proc.status_channel = rig::channel("controller_status");
   proc.process_channel = rig::channel("process_status");
+  proc.learning = !learn_path.empty();
 
   // LCM drops the newest message when a subscription's queue is full: the
   // queues hold several seconds of input so that bursts (e.g. a log replayed
@@ -271,6 +294,18 @@ int run(int argc, char** argv) {
   proc.heartbeat(rig::process_status_t::STARTING, counters, detail, inputs);
   std::fprintf(stderr, "controller: %s on %s\n", detail.c_str(), url.c_str());
   auto next_heartbeat = std::chrono::steady_clock::now();
+  auto next_save = next_heartbeat + std::chrono::seconds(10);
+  std::int64_t saved_refinements = 0;
+  // The refined model, written atomically (save_model: a temporary file moved into place).
+  const auto save_refined = [&] {
+    if (learn_path.empty() || counters.refinements == saved_refinements) return;
+    ModelMetadata meta = model_meta;
+    meta.settings += "refined_online: {from: '" + model_path + "', refinements: " +
+                     std::to_string(counters.refinements) + ", refused: " +
+                     std::to_string(counters.refinements_refused) + "}\n";
+    save_model(learn_path, *arm->refined_model(), meta);
+    saved_refinements = counters.refinements;
+  };
   const bool from_file = url.rfind("file://", 0) == 0;
   int status = 0;
   while (!g_stop) {
@@ -291,7 +326,16 @@ int run(int argc, char** argv) {
       proc.heartbeat(rig::process_status_t::RUNNING, counters, detail, inputs);
       next_heartbeat += std::chrono::seconds(1);
     }
+    if (std::chrono::steady_clock::now() >= next_save) {
+      save_refined();
+      next_save += std::chrono::seconds(10);
+    }
   }
+  save_refined();
+  if (!learn_path.empty())
+    std::fprintf(stderr, "controller: %lld refinements (%lld refused) written to %s\n",
+                 static_cast<long long>(counters.refinements), static_cast<long long>(counters.refinements_refused),
+                 learn_path.c_str());
   proc.heartbeat(rig::process_status_t::STOPPING, counters, detail, inputs);
   std::fprintf(stderr, "controller: stopped (%lld commands)\n", static_cast<long long>(counters.commands));
   return status;

@@ -1,7 +1,10 @@
 #include "controller/ksom.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <complex>
+#include <string>
 #include <limits>
 #include <stdexcept>
 
@@ -139,11 +142,22 @@ Mat64 blended_a(const KsomModel& model, int centre, double sigma, double h_cutof
   return sum / s;
 }
 
-KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_rank) : model_(model) {
+KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_rank)
+    : model_(model),
+      servo_sigma_(servo_sigma),
+      null_rank_(null_rank),
+      w_inv_sqrt_(model.w_inv_sqrt()),
+      w_sqrt_(model.w_inv_sqrt().cwiseInverse()) {
   if (null_rank < 0 || null_rank > 4) throw std::invalid_argument("ksom servo: null_rank must be 0..4");
   const int n = model.size();
-  const Vec6 wis = model.w_inv_sqrt();
-  const Vec6 ws = wis.cwiseInverse();
+  const bool refined = !model.servo_refined.empty();
+  if (refined && static_cast<int>(model.servo_refined.size()) != n)
+    throw std::invalid_argument("ksom servo: the refined map has " + std::to_string(model.servo_refined.size()) +
+                                " nodes, the model " + std::to_string(n));
+  if (refined && model.refined_servo_sigma != servo_sigma)
+    throw std::invalid_argument("ksom servo: the model was refined on-line with servo_sigma " +
+                                std::to_string(model.refined_servo_sigma) + ", the controller is set to " +
+                                std::to_string(servo_sigma));
   blended_.resize(n);
   null_.resize(n);
   offset_.resize(n);
@@ -152,21 +166,8 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_
   by_distance_.resize(n);
   std::vector<double> spacings;
   for (int idx = 0; idx < n; ++idx) {
-    const Mat64 scaled = blended_a(model, idx, servo_sigma);
-    blended_[idx] = wis.asDiagonal() * scaled;
-    // Projector onto the complement of the range of the scaled Ā_γ (the W
-    // metric), mapped back to joints: computed once per node, never per step.
-    const Eigen::JacobiSVD<Mat64> svd(scaled, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    const Eigen::Matrix<double, 6, Eigen::Dynamic> ur = svd.matrixU().leftCols(null_rank);
-    const Mat66 ns = Mat66::Identity() - ur * ur.transpose();
-    null_[idx] = wis.asDiagonal() * ns * ws.asDiagonal();
-    // Rank-r pseudo-inverse in the W metric: G = (W^{1/2}Ā)⁺_r W^{1/2}, so Ā G = I − N.
-    Eigen::Matrix<double, 4, 6> g = Eigen::Matrix<double, 4, 6>::Zero();
-    for (int r = 0; r < null_rank; ++r)
-      if (svd.singularValues()[r] > 1e-12 * svd.singularValues()[0])
-        g += svd.matrixV().col(r) * svd.matrixU().col(r).transpose() / svd.singularValues()[r];
-    pinv_[idx] = g * ws.asDiagonal();
-    offset_[idx] = model.theta[idx] - blended_[idx] * model.w[idx];
+    blended_[idx] = refined ? model.servo_refined[idx] : Mat64(w_inv_sqrt_.asDiagonal() * blended_a(model, idx, servo_sigma));
+    derive(idx);
     const auto c = model.lattice.coords(idx);
     for (int axis = 0; axis < 3; ++axis)
       for (int step : {-1, 1}) {
@@ -189,6 +190,30 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_
     spacing_ = std::max(1e-9, spacings[spacings.size() / 2]);
   }
   scratch_.reserve(n);
+}
+
+void KsomServoMap::derive(int idx) {
+  const Mat64 scaled = w_sqrt_.asDiagonal() * blended_[idx];
+  // Projector onto the complement of the range of the scaled Ā_γ (the W
+  // metric), mapped back to joints: computed per node, never per step.
+  const Eigen::JacobiSVD<Mat64> svd(scaled, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::Matrix<double, 6, Eigen::Dynamic> ur = svd.matrixU().leftCols(null_rank_);
+  const Mat66 ns = Mat66::Identity() - ur * ur.transpose();
+  null_[idx] = w_inv_sqrt_.asDiagonal() * ns * w_sqrt_.asDiagonal();
+  // Rank-r pseudo-inverse in the W metric: G = (W^{1/2}Ā)⁺_r W^{1/2}, so Ā G = I − N.
+  Eigen::Matrix<double, 4, 6> g = Eigen::Matrix<double, 4, 6>::Zero();
+  for (int r = 0; r < null_rank_; ++r)
+    if (svd.singularValues()[r] > 1e-12 * svd.singularValues()[0])
+      g += svd.matrixV().col(r) * svd.matrixU().col(r).transpose() / svd.singularValues()[r];
+  pinv_[idx] = g * w_sqrt_.asDiagonal();
+  offset_[idx] = model_.theta[idx] - blended_[idx] * model_.w[idx];
+}
+
+KsomModel KsomServoMap::refined_model() const {
+  KsomModel m = model_;
+  m.servo_refined = blended_;
+  m.refined_servo_sigma = servo_sigma_;
+  return m;
 }
 
 void KsomServoMap::nearest(const Vec4& u, int start, int k, std::vector<std::pair<double, int>>& out) const {
@@ -235,42 +260,54 @@ void KsomServoMap::winner_only(const Vec4& u, KsomBlend& out) const {
   out.nodes = 1;
 }
 
-void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, KsomBlend& out,
-                         bool with_null) const {
-  const bool need_null = with_null || o.null_gain > 0;
+double KsomServoMap::kernel(const Vec4& u, int start, const KsomServoOptions& o, int& winner) const {
+  kernel_count_ = 0;
   if (!o.continuous) {
-    out.winner = winner(u, start);
-    return winner_only(u, out);
+    winner = this->winner(u, start);
+    return 0;
   }
   nearest(u, start, o.neighbours, scratch_);
-  out.winner = scratch_.front().second;
+  winner = scratch_.front().second;
   const double rho = o.rho * spacing_;
   const double c = -1 / (2 * rho * rho);
   const size_t k = std::min<size_t>({scratch_.size(), static_cast<size_t>(std::max(1, o.neighbours)), 64});
   const double base = scratch_.size() > k ? std::exp(c * scratch_[k].first) : 0.0;
-  double s = 0;
-  out.A.setZero();
-  out.G.setZero();
-  Vec6 offset = Vec6::Zero();
-  out.nodes = 0;
   // The kernel of all k nodes at once (Eigen's vectorised exp; no heap: k <= 64).
   Eigen::Array<double, Eigen::Dynamic, 1, 0, 65, 1> weights(static_cast<Eigen::Index>(k));
   for (size_t i = 0; i < k; ++i) weights[static_cast<Eigen::Index>(i)] = c * scratch_[i].first;
   weights = weights.exp() - base;
+  double s = 0;
   for (size_t i = 0; i < k; ++i) {
     const double h = weights[static_cast<Eigen::Index>(i)];
     if (h <= 0) continue;
-    const int j = scratch_[i].second;
+    kernel_nodes_[kernel_count_] = scratch_[i].second;
+    kernel_h_[kernel_count_++] = h;
     s += h;
-    ++out.nodes;
+  }
+  if (s <= 0 || !std::isfinite(s)) {  // k+1 nodes at one distance: the winner alone
+    kernel_count_ = 0;
+    return 0;
+  }
+  return s;
+}
+
+void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, KsomBlend& out,
+                         bool with_null) const {
+  const bool need_null = with_null || o.null_gain > 0;
+  const double s = kernel(u, start, o, out.winner);
+  if (s <= 0) return winner_only(u, out);
+  out.A.setZero();
+  out.G.setZero();
+  Vec6 offset = Vec6::Zero();
+  out.nodes = kernel_count_;
+  for (int i = 0; i < kernel_count_; ++i) {
+    const double h = kernel_h_[i];
+    const int j = kernel_nodes_[i];
     out.A.noalias() += h * blended_[j];
     if (need_null) {
       out.G.noalias() += h * pinv_[j];
       offset.noalias() += h * offset_[j];
     }
-  }
-  if (s <= 0 || !std::isfinite(s)) {  // k+1 nodes at one distance: the winner alone
-    return winner_only(u, out);
   }
   const double inv = 1 / s;
   out.A *= inv;
@@ -281,6 +318,69 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
     // formed only for diagnostics — the law applies it to a vector (null_step).
     if (with_null) out.N = Mat66::Identity() - out.A * out.G;
   }
+}
+
+namespace {
+
+// Real parts of the task eigenvalues of G Ā (4×4, rank ≤ 3): the three largest in modulus.
+double smallest_task_eigenvalue(const Eigen::Matrix<double, 4, 6>& g, const Mat64& a, int rank) {
+  const Eigen::Matrix4d m = g * a;
+  const Eigen::Vector4cd ev = Eigen::EigenSolver<Eigen::Matrix4d>(m, false).eigenvalues();
+  std::array<std::complex<double>, 4> sorted{ev[0], ev[1], ev[2], ev[3]};
+  std::sort(sorted.begin(), sorted.end(), [](auto x, auto y) { return std::abs(x) > std::abs(y); });
+  double smallest = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < std::min(rank, 4); ++i) smallest = std::min(smallest, sorted[i].real());
+  return smallest;
+}
+
+}  // namespace
+
+RefineOutcome KsomServoMap::refine(const Vec4& u, int start, const KsomServoOptions& o, const Vec4& du,
+                                   const Vec6& dtheta, const KsomRefineSettings& r) {
+  if (null_rank_ < 1) throw std::invalid_argument("ksom refinement needs null_rank >= 1 (the task projector)");
+  const double du2 = du.squaredNorm();
+  if (du2 < r.min_du_px * r.min_du_px) return RefineOutcome::too_small;
+  int winner = -1;
+  const double s = kernel(u, start, o, winner);
+  std::array<int, 64> nodes{};
+  std::array<double, 64> share{};   // h_γ / s
+  int count = 0;
+  if (s <= 0) {
+    nodes[0] = winner;
+    share[0] = 1;
+    count = 1;
+  } else {
+    for (int i = 0; i < kernel_count_; ++i) {
+      nodes[count] = kernel_nodes_[i];
+      share[count++] = kernel_h_[i] / s;
+    }
+  }
+  KsomBlend b;
+  double sum_sq = 0;
+  for (int i = 0; i < count; ++i) {
+    b.A.noalias() += share[i] * blended_[nodes[i]];
+    b.G.noalias() += share[i] * pinv_[nodes[i]];
+    sum_sq += share[i] * share[i];
+  }
+  // (I − N) Δθ with the pull's leak-corrected N: a blended Ā Ḡ is not a
+  // projector, and its leak would bias the fixed point away from Ā Δu = Δθ_task.
+  const Vec6 dtheta_task = dtheta - b.null_step(dtheta, o.null_corrections);
+  const Vec6 residual = dtheta_task - b.A * du;
+  std::array<Mat64, 64> updated;
+  for (int i = 0; i < count; ++i) {
+    const Mat64& old = blended_[nodes[i]];
+    Mat64 step = (r.rate * share[i] / (sum_sq * du2)) * residual * du.transpose();
+    const double bound = r.max_change * old.norm();
+    if (step.norm() > bound) step *= bound / step.norm();
+    updated[i] = old + step;
+    if (smallest_task_eigenvalue(pinv_[nodes[i]], updated[i], null_rank_) < r.min_eigenvalue)
+      return RefineOutcome::not_positive;
+  }
+  for (int i = 0; i < count; ++i) {
+    blended_[nodes[i]] = updated[i];
+    derive(nodes[i]);
+  }
+  return RefineOutcome::accepted;
 }
 
 int KsomServoMap::winner(const Vec4& u, int start) const {

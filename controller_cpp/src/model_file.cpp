@@ -96,6 +96,15 @@ void save_model(const std::string& path, const KsomModel& m, const ModelMetadata
     for (int i = 0; i < 6; ++i) w.put(m.theta[n][i]);
     for (int i = 0; i < 24; ++i) w.put(m.A[n].data()[i]);
   }
+  const bool refined = !m.servo_refined.empty();
+  if (refined && static_cast<int>(m.servo_refined.size()) != m.size())
+    throw ModelFileError("KSOM model file " + path + ": the refined servo map has the wrong number of nodes");
+  w.put<std::uint8_t>(refined ? 1 : 0);
+  if (refined) {
+    w.put(m.refined_servo_sigma);
+    for (const Mat64& a : m.servo_refined)
+      for (int i = 0; i < 24; ++i) w.put(a.data()[i]);
+  }
   w.put(rig::fnv1a64(w.bytes));
   const std::string tmp = path + ".tmp";
   {
@@ -118,7 +127,7 @@ KsomModel load_model(const std::string& path, ModelMetadata* meta_out) {
   std::memcpy(&stored, bytes.data() + bytes.size() - 8, 8);
   for (size_t i = 0; i < sizeof(kMagic); ++i) r.get<char>("magic");
   const auto version = r.get<std::uint32_t>("version");
-  if (version != kModelFileVersion)
+  if (version != kModelFileVersion && version != 1)
     r.fail("format version " + std::to_string(version) + ", this program reads version " +
            std::to_string(kModelFileVersion));
   if (rig::fnv1a64(bytes.substr(0, bytes.size() - 8)) != stored) r.fail("checksum mismatch (corrupt or truncated)");
@@ -147,6 +156,14 @@ KsomModel load_model(const std::string& path, ModelMetadata* meta_out) {
     for (int i = 0; i < 24; ++i) m.A[k].data()[i] = r.get<double>("nodes");
     if (!m.w[k].allFinite() || !m.theta[k].allFinite() || !m.A[k].allFinite())
       r.fail("node " + std::to_string(k) + " holds non-finite values");
+  }
+  if (version >= 2 && r.get<std::uint8_t>("refined flag") == 1) {
+    m.refined_servo_sigma = r.get<double>("refined servo_sigma");
+    m.servo_refined.resize(n);
+    for (int k = 0; k < n; ++k) {
+      for (int i = 0; i < 24; ++i) m.servo_refined[k].data()[i] = r.get<double>("refined servo map");
+      if (!m.servo_refined[k].allFinite()) r.fail("refined servo map of node " + std::to_string(k) + " is non-finite");
+    }
   }
   r.get<std::uint64_t>("checksum");
   if (meta_out) *meta_out = meta;

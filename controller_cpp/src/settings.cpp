@@ -143,6 +143,19 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   if (o.null_gain < 0) fail(wsv + ".null_gain", "must be >= 0");
   if (o.null_rank < 0 || o.null_rank > 4) fail(wsv + ".null_rank", "must be 0..4");
 
+  const std::string wl = wk + ".learn";
+  const YAML::Node l = section(k, "learn", wk);
+  a.refine.rate = get<double>(l, "rate", wl);
+  a.refine.min_du_px = get<double>(l, "min_du_px", wl);
+  a.refine.max_change = get<double>(l, "max_change", wl);
+  a.refine.min_eigenvalue = get<double>(l, "min_eigenvalue", wl);
+  a.learn_max_span_s = get<double>(l, "max_span_s", wl);
+  if (a.refine.rate <= 0 || a.refine.rate >= 1) fail(wl + ".rate", "must be in (0, 1)");
+  if (a.refine.min_du_px <= 0) fail(wl + ".min_du_px", "must be > 0");
+  if (a.refine.max_change <= 0) fail(wl + ".max_change", "must be > 0");
+  if (a.refine.min_eigenvalue <= 0) fail(wl + ".min_eigenvalue", "must be > 0");
+  if (a.learn_max_span_s <= 0) fail(wl + ".max_span_s", "must be > 0");
+
   const std::string wt = wk + ".training";
   const YAML::Node t = section(k, "training", wk);
   TrainingSettings& tr = a.training;

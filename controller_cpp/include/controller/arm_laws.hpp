@@ -25,6 +25,8 @@ struct ArmSample {
   Vec4 u_t = Vec4::Zero();     // target features, px
   Vec4 udot_t = Vec4::Zero();  // target image velocity fed forward (zero when off), px/s
   const Vec6* q = nullptr;     // measured joints 1-6 (nullptr: no ARM_STATUS yet)
+  std::int64_t image_utime = 0;     // when the images of u_c were taken, µs
+  const Vec6* q_image = nullptr;    // measured joints at image_utime (nullptr: not known)
 };
 
 struct ArmStep {
@@ -42,27 +44,49 @@ class ArmLaw {
   virtual void hold() {}
 };
 
+// On-line refinement while servoing (controller --learn): pairs of
+// (tip features, joints at that image's time) at least min_du_px apart and at
+// most max_span_s apart refine the map (KsomServoMap::refine).
+struct KsomLearning {
+  bool on = false;
+  KsomRefineSettings refine;
+  double max_span_s = 0.5;
+};
+
 // seed 1 §6.3 and issue 14: θ̇ = Ā(u_c)(u̇_t + kp e + K_i ∫e) + K_n N (θ_map − q)
 // (ksom_law). Owns the model and its servo map, the winner the next search
-// starts from, and the integral.
+// starts from, the integral, and the refinement's last measured pair.
 class KsomLaw final : public ArmLaw {
  public:
   // Integration steps are at most this long: a gap in the features is not integrated.
   static constexpr double kMaxIntegralStepS = 0.1;
 
-  KsomLaw(std::unique_ptr<KsomModel> model, double servo_sigma, const KsomServoOptions& options, double kp);
+  KsomLaw(std::unique_ptr<KsomModel> model, double servo_sigma, const KsomServoOptions& options, double kp,
+          const KsomLearning& learning = {});
   bool needs_joints() const override { return options_.null_gain > 0; }  // the null-space pull
   ArmStep step(const ArmSample& x) override;
   void hold() override;
+  // The model with the refined servo map (for save_model), and the refinement's counts.
+  KsomModel refined_model() const { return map_.refined_model(); }
+  std::int64_t refinements() const { return refinements_; }
+  std::int64_t refusals() const { return refusals_; }
 
  private:
+  void learn(const ArmSample& x);
+
   std::unique_ptr<KsomModel> model_;
   KsomServoMap map_;  // refers to *model_
   KsomServoOptions options_;
   double kp_;
+  KsomLearning learning_;
   int winner_ = -1;
   Vec4 integral_ = Vec4::Zero();
   std::int64_t previous_utime_ = -1;
+  bool have_anchor_ = false;          // the refinement's previous pair
+  Vec4 anchor_u_ = Vec4::Zero();
+  Vec6 anchor_q_ = Vec6::Zero();
+  std::int64_t anchor_utime_ = 0;
+  std::int64_t refinements_ = 0, refusals_ = 0;
 };
 
 // seed 1 Eq. (12): θ̇ = W^{-1/2}(LJ W^{-1/2})⁺ (u̇_t + kp e) with LJ from the

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "controller/arm_laws.hpp"
+#include "controller/joint_history.hpp"
 #include "controller/law_names.hpp"
 #include "controller/planar_laws.hpp"
 #include "controller/settings.hpp"
@@ -34,6 +35,7 @@ struct Counters {
   std::int64_t invalid = 0;          // inputs that led to a hold (invalid or stale)
   std::int64_t target_remembered = 0;  // steps servoed on a camera's last target sighting
   std::int64_t rejected = 0;         // malformed inputs (wrong sizes/kinds)
+  std::int64_t refinements = 0, refinements_refused = 0;  // ksom --learn: accepted / refused updates
   double step_ns_sum = 0;
 };
 
@@ -46,6 +48,8 @@ class ArmController {
   void on_status(const rig::joint_status_t& status);
   ControllerOutput on_features(const rig::vision_features_t& features);
   const Counters& counters() const { return counters_; }
+  // ksom with learning on: the model with its refined servo map (none for another law).
+  std::optional<KsomModel> refined_model() const;
 
  private:
   enum class Hold { none, invalid, stale, no_joints };
@@ -60,7 +64,9 @@ class ArmController {
   std::unique_ptr<ArmLaw> law_;
   TargetVelocity target_velocity_;
   TargetMemory target_memory_;
+  const KsomLaw* ksom_;               // law_ when it is the ksom law, else nullptr
   std::optional<rig::joint_status_t> status_;
+  JointHistory joint_history_;
   std::int64_t last_features_seq_ = -1;
   std::int64_t seq_ = 0;
   Counters counters_;

@@ -34,6 +34,11 @@ struct KsomModel {
   std::vector<Vec4> w;                  // image-space centres, px
   std::vector<Vec6> theta;              // joint vectors, rad
   std::vector<Mat64> A;                 // local inverse Jacobians (scaled), rad/px
+  // After on-line refinement (KsomServoMap::refine): the servo map's per-node
+  // Ā_γ (joint space, rad/px) for servo_sigma `refined_servo_sigma`; empty for a
+  // model straight from training (Ā_γ is then computed from A).
+  std::vector<Mat64> servo_refined;
+  double refined_servo_sigma = 0;
 
   Vec6 w_inv_sqrt() const { return weights.cwiseSqrt().cwiseInverse(); }
   int size() const { return lattice.size(); }
@@ -138,6 +143,18 @@ struct KsomServoOptions {
   double integral_limit = 5;
 };
 
+// On-line refinement of the servo map while servoing (issue 14; seed 1's
+// future work): the Eq. (27) step with a measured pair (Δu from the tracker,
+// Δθ from ARM_STATUS at the two images' times), Broyden's rank-one form.
+struct KsomRefineSettings {
+  double rate = 0.25;            // η in (0, 1): fraction of the residual removed at u per update
+  double min_du_px = 2;          // |Δu| below this is not learnt from (tracker noise ≈ 0.03 px)
+  double max_change = 0.2;       // per update, ‖ΔĀ_γ‖_F ≤ this × ‖Ā_γ‖_F
+  double min_eigenvalue = 0.2;   // the 3 task eigenvalues of Ḡ_γ Ā_γ' keep real parts ≥ this
+};
+
+enum class RefineOutcome { accepted, too_small, not_positive };
+
 // The map blended at one input: Ā (rad/px), Ḡ (its blended left inverse),
 // θ_map (the coarse move), plus the nodes used; N (projector onto the map's
 // null space in the W metric) is formed only for diagnostics (with_null) or at
@@ -189,6 +206,21 @@ class KsomServoMap {
   // only when the pull is on or `with_null` (diagnostics).
   void blend(const Vec4& u, int start, const KsomServoOptions& options, KsomBlend& out,
              bool with_null = false) const;
+  // On-line refinement at u (the nodes and weights of blend(u, start, options)):
+  // Δθ_r = Ā Ḡ Δθ (the null-space part of the measured motion removed: the map
+  // cannot learn self-motion), r = Δθ_r − Ā Δu, and each node of the blend
+  //   Ā_γ += η (h_γ/s) / Σ(h/s)² · r Δuᵀ / |Δu|²,
+  // so that Ā(u) Δu moves η of the way to Δθ_r (η = 1 with one node: Broyden's
+  // update). Each node's change is bounded by max_change; the update is refused
+  // when any node's task eigenvalues (Ḡ_γ before × Ā_γ after: the node's own
+  // estimate of LJ times its new inverse) would lose the positive real parts the
+  // Lyapunov argument of seed 1 §6 needs. An accepted update recomputes the
+  // nodes' Ḡ_γ, N_γ and coarse-move offsets (one 6×4 SVD per node, per update,
+  // never per servo step).
+  RefineOutcome refine(const Vec4& u, int start, const KsomServoOptions& options, const Vec4& du,
+                       const Vec6& dtheta, const KsomRefineSettings& settings);
+  // The model with this map's (refined) Ā_γ in servo_refined: save it with save_model.
+  KsomModel refined_model() const;
   // Median distance between the centres of lattice neighbours, px.
   double node_spacing() const { return spacing_; }
   const KsomModel& model() const { return model_; }
@@ -197,7 +229,14 @@ class KsomServoMap {
 
  private:
   void winner_only(const Vec4& u, KsomBlend& out) const;   // the blend of the winner alone
+  // Ḡ_γ, N_γ and the coarse-move offset of a node from its Ā_γ.
+  void derive(int node);
+  // The blend's nodes and kernel weights h at u (winner alone: h = 1); returns Σh (0: use the winner).
+  double kernel(const Vec4& u, int start, const KsomServoOptions& options, int& winner) const;
   const KsomModel& model_;
+  double servo_sigma_;
+  int null_rank_;
+  Vec6 w_inv_sqrt_, w_sqrt_;
   std::vector<Mat64> blended_;
   std::vector<Mat66> null_;
   std::vector<Vec6> offset_;
@@ -208,6 +247,10 @@ class KsomServoMap {
   double spacing_ = 1;
   mutable int examined_ = 0;
   mutable std::vector<std::pair<double, int>> scratch_;
+  // kernel(): nodes and weights of the last blend (no heap: at most 64 nodes).
+  mutable std::array<int, 64> kernel_nodes_{};
+  mutable std::array<double, 64> kernel_h_{};
+  mutable int kernel_count_ = 0;
 };
 
 }  // namespace ctrl

@@ -2,6 +2,8 @@
 //   "KSOMMODL" | u32 version | i32 nx, ny, nz | f64 weights[6]
 //   | str rig | str config_hash | str cameras | i64 patterns | u64 seed | str settings
 //   | per node (index order): f64 w[4], theta[6], A[24] (column-major)
+//   | u8 refined (version 2) [ | f64 servo_sigma | per node f64 Ā[24]: the servo map after
+//     on-line refinement (controller --learn), joint space, column-major ]
 //   | u64 FNV-1a 64 of every preceding byte
 // (str = u32 length + bytes). Nothing in it depends on the wall clock: the same
 // settings and seed give a byte-identical file.
@@ -15,7 +17,7 @@
 
 namespace ctrl {
 
-constexpr std::uint32_t kModelFileVersion = 1;
+constexpr std::uint32_t kModelFileVersion = 2;  // version 1 (no refined block) is still read
 
 struct ModelMetadata {
   std::string rig;           // rig name it was trained for

@@ -24,6 +24,10 @@ struct ArmSettings {           // powercube7
   int snapshot_every = 0;
   double servo_sigma = 0;
   KsomServoOptions servo;                // issue 14: continuous map, null-space pull
+  // On-line refinement of the map (controller --learn FILE; off otherwise).
+  bool learn = false;
+  KsomRefineSettings refine;
+  double learn_max_span_s = 0;           // a measured pair spans at most this (else re-anchored)
   Vec6 ibvs_weights = Vec6::Zero();
   double relinearize_px = 0;
 };
