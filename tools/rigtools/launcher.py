@@ -27,7 +27,7 @@ from .messages import ChannelStats, read_log
 from .models import analyze, ensure_model
 from .process_table import VENV_BIN, realtime_available
 from .procs import ManagedProcess, describe_exit
-from .results import print_results
+from .results import fmt, print_results
 from .scenario import Scenario, progress_printer
 from .tasks import TASKS, make_task
 from .timing import windows_for
@@ -302,7 +302,8 @@ def run_scenario(args, bus: Rig, rig_cfg) -> list[dict]:
     for task in tasks:
         results.append(scenario.run_task(task, check=bus.check))
         print()
-        say(f"{task.name}: final {results[-1]['final_error_px']:.3f} px, rms {results[-1]['rms_error_px']:.3f} px")
+        r = results[-1]
+        say(f"{task.name}: final {fmt(r['final_error_px'], '{:.3f}')} px, rms {fmt(r['rms_error_px'], '{:.3f}')} px")
     return results
 
 

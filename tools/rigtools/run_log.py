@@ -11,6 +11,7 @@ import rig
 from rigcommon.config import channel
 
 from .messages import read_log
+from .scores import error_norm_px
 
 
 @dataclass
@@ -53,7 +54,7 @@ def load_run(log_path, phase: str = "scored") -> dict[str, TaskSeries]:
                 current.add("ee", t, list(msg.ee))
             if all(msg.target_valid) and all(msg.ee_valid):
                 current.add("target_px", t, list(msg.target))
-                current.add("error", t, float(np.linalg.norm(np.subtract(msg.target, msg.ee))))
+                current.add("error", t, error_norm_px(np.subtract(msg.target, msg.ee)))
         elif event.channel == ch_truth:
             msg = rig.sim_truth_t.decode(event.data)
             current.add("q", t, list(msg.position))

@@ -1,11 +1,13 @@
 """rig scenario: drives TARGET through the paper's tasks on a running rig,
-decides when a task has settled and measures it (pixels from the tracker,
-millimetres and joint limits from SIM_TRUTH). The launcher runs it in-process."""
+decides when a task has settled and records its scored window (pixels from
+the tracker, millimetres and joint limits from SIM_TRUTH) for the figures of
+`scores`. The launcher runs it in-process."""
 from __future__ import annotations
 
 import json
 import sys
 import time
+from collections import deque
 
 import lcm
 import numpy as np
@@ -15,7 +17,8 @@ from rigcommon.config import channel, lcm_url, load_rig
 from rigcommon.netns import require_isolated
 
 from .messages import SequenceCounter
-from .tasks import TASKS, Positioning, Sample, SquareWave, TaskRecord, make_task
+from . import scores
+from .tasks import TASKS, Positioning, Sample, SquareWave, TaskRecord, TruthSample, make_task
 
 PUBLISH_PERIOD_S = 0.02
 APPROACH_HOLD_S = 0.3
@@ -24,7 +27,10 @@ POSITIONING_DWELL_S = 2.0
 # command streams of vertical2 falls behind and loses features too.
 WATCHED = ("features", "truth")
 CHECK_PERIOD_S = 0.05
-
+# After a window's end, wait at most this long for the features of images
+# taken before it (they arrive one tracker latency later, ≈ 10–25 ms).
+DRAIN_TIMEOUT_S = 0.25
+REFERENCE_HISTORY = 200    # published set points kept (4 s at PUBLISH_PERIOD_S)
 
 
 
@@ -37,8 +43,9 @@ class Scenario:
         self.truth = None
         self.record: TaskRecord | None = None
         self.phase_t0 = 0.0
-        self.reference = None      # vertical2: the current image set point
+        self.references = deque(maxlen=REFERENCE_HISTORY)  # vertical2: (utime, image set point) as published
         self.seq = {}
+        self.newest = {}           # channel -> newest image / frame utime received
         self.target_seq = 0
         self._checked = 0.0
         self.origin = np.asarray(self.rig.image_frame.get("origin_px", [0, 0]), float)
@@ -55,21 +62,24 @@ class Scenario:
             return
         self.seq.setdefault(ch, SequenceCounter()).add(msg.seq)
         if ch == channel("features"):
+            self.newest[ch] = max(self.newest.get(ch, 0), image_utime(msg))
             self._on_features(msg)
         elif ch == channel("truth"):
+            self.newest[ch] = max(self.newest.get(ch, 0), msg.utime)
             self.truth = msg
             if self.record is not None:
-                self.record.positions.append(np.array(msg.position))
-                self.record.velocities.append(np.array(msg.velocity))
+                self.record.truth.append(TruthSample(msg.utime, self._error_mm(), np.array(msg.position),
+                                                     np.array(msg.velocity)))
 
     def error_of(self, msg) -> np.ndarray | None:
         if not all(msg.ee_valid):
             return None
         ee = np.array(msg.ee)
         if self.rig.name == "vertical2":
-            if self.reference is None:
+            reference = self.reference_at(image_utime(msg))
+            if reference is None:
                 return None
-            return self.reference - (ee - self.origin)
+            return reference - (ee - self.origin)
         if not all(msg.target_valid):
             return None
         return np.array(msg.target) - ee
@@ -79,17 +89,18 @@ class Scenario:
         self.features = (msg, err)
         if self.record is None or err is None:
             return
-        t = time.monotonic() - self.phase_t0
-        self.record.samples.append(Sample(t, err, self._error_mm()))
+        utime = image_utime(msg)
+        self.record.samples.append(Sample(utime, err))
         ee = np.array(msg.ee)
-        self.record.features.append((t, ee - self.origin if self.rig.name == "vertical2" else ee))
+        self.record.features.append((utime, ee - self.origin if self.rig.name == "vertical2" else ee))
 
     def _error_mm(self) -> float | None:
-        if self.truth is None:
+        reference = self.reference_at(self.truth.utime) if self.truth is not None else None
+        if self.truth is None or (self.rig.name == "vertical2" and reference is None):
             return None
         tip = np.array(self.truth.tip)
         if self.rig.name == "vertical2":
-            goal = self.rig.cameras[0].point_on_plane(self.reference + self.origin)
+            goal = self.rig.cameras[0].point_on_plane(reference + self.origin)
         else:
             goal = np.array(self.truth.target)
         return 1000.0 * float(np.linalg.norm(tip - goal))
@@ -104,8 +115,20 @@ class Scenario:
         msg.n = len(value)
         msg.value, msg.velocity = [float(v) for v in value], [float(v) for v in velocity]
         if task.kind == rig.target_t.IMAGE:
-            self.reference = np.asarray(value, float)
+            self.set_reference(msg.utime, value)
         self.lc.publish(channel("target"), msg.encode())
+
+    def set_reference(self, utime: int, value) -> None:
+        self.references.append((utime, np.asarray(value, float)))
+
+    def reference_at(self, utime: int) -> np.ndarray | None:
+        """The image set point in force at utime (the last one published by
+        then): a sample is scored against the reference of its own instant,
+        not the one in force when it arrived."""
+        for published, value in reversed(self.references):    # the newest, as a rule
+            if published <= utime:
+                return value
+        return self.references[0][1] if self.references else None
 
     # -- the run --------------------------------------------------------------
     def pump(self, until: float, check) -> None:
@@ -119,10 +142,20 @@ class Scenario:
                 self._checked = time.monotonic()
                 check()
 
+    def drain(self, end_us: int, check) -> None:
+        """Keep receiving (publishing nothing) until features and truth of an
+        instant after end_us have arrived — so every one imaged inside the
+        window is in the record — or DRAIN_TIMEOUT_S has passed (LEDs lost,
+        no SIM_TRUTH on a real arm)."""
+        deadline = time.monotonic() + DRAIN_TIMEOUT_S
+        streams = [channel("features")] + ([channel("truth")] if self.record.truth else [])
+        while time.monotonic() < deadline and any(self.newest.get(ch, 0) <= end_us for ch in streams):
+            self.pump(min(deadline, time.monotonic() + 0.005), check)
+
     def current_error(self) -> float | None:
         if self.features is None or self.features[1] is None:
             return None
-        return float(np.linalg.norm(self.features[1]))
+        return scores.error_norm_px(self.features[1])
 
     def run_task(self, task, check=lambda: None) -> dict:
         # Approach: hold the start point until the arm is there (unscored).
@@ -147,9 +180,8 @@ class Scenario:
         # Scored phase.
         before = {ch: c.lost for ch, c in self.seq.items()}
         window_start = int(time.time() * 1e6)
-        self.record = TaskRecord(task)
+        self.record = TaskRecord(task, start_us=window_start)
         self.phase_t0 = time.monotonic()
-        settled_at = None
         while True:
             t = time.monotonic() - self.phase_t0
             value, velocity = task.target(t)
@@ -160,27 +192,30 @@ class Scenario:
             if isinstance(task, Positioning):
                 settled = self.record.settled_at()
                 if settled is not None and t - settled >= task.settle_hold_s + POSITIONING_DWELL_S:
-                    settled_at = settled
                     break
                 if t > task.timeout:
                     break
             elif t >= task.duration:
                 break
+        # The window ends now; what was imaged before now is scored, however late it arrives.
+        self.record.end_us = int(time.time() * 1e6)
+        self.drain(self.record.end_us, check)
         record, self.record = self.record, None
-        record.lost = {ch: c.lost - before.get(ch, 0) for ch, c in self.seq.items()}
-        result = record.results(self.rig.name, self.law, self.rig.joints)
         # Gaps as this process saw them; the launcher replaces them with the
         # logger's count (this process may itself miss messages under load).
-        result["window_utime"] = [window_start, int(time.time() * 1e6)]
-        if isinstance(task, Positioning):
-            tail = [np.linalg.norm(s.error_px) for s in record.samples[-10:]]
-            result["final_error_px"] = float(np.mean(tail)) if tail else None
-            result["settle_time_s"] = settled_at
+        record.lost = {ch: c.lost - before.get(ch, 0) for ch, c in self.seq.items()}
+        result = record.results(self.rig.name, self.law, self.rig.joints)
+        result["window_utime"] = [record.start_us, record.end_us]
         if isinstance(task, SquareWave):
             result["reference_px"] = task.center.tolist()
         if hasattr(task, "speed"):
             result["speed_m_s"] = task.speed
         return result
+
+
+def image_utime(msg) -> int:
+    """The instant a VISION_FEATURES message describes: its newest source image, µs."""
+    return max(msg.source_utime) if len(msg.source_utime) else msg.utime
 
 
 def add_arguments(parser) -> None:

@@ -1,5 +1,6 @@
-"""The paper's tasks as target trajectories, and their results. No I/O: the
-scenario tool feeds samples in and publishes what comes out.
+"""The paper's tasks as target trajectories, and the record of a scored
+window. No I/O: the scenario tool feeds samples in and publishes what comes
+out; every figure is computed by its one definition in `scores`.
 
 Each task has an unscored approach (the target waits at the start point until
 the arm has settled there) and a scored phase (positioning: the goal until
@@ -12,6 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import rig
+
+from . import scores
 
 TASKS = {"powercube7": ("positioning", "line", "ellipse"), "vertical2": ("square-x", "square-y")}
 
@@ -32,6 +35,11 @@ class Task:
         """Target value and velocity t seconds into the scored phase."""
         raise NotImplementedError
 
+    def tracked_until_s(self) -> float | None:
+        """End of the tracked span (scores.tracked), s into the scored phase;
+        None: the whole window."""
+        return None
+
 
 @dataclass
 class Positioning(Task):
@@ -41,10 +49,16 @@ class Positioning(Task):
         return self.goal, np.zeros(3)
 
 
+# The line's scored phase ends with the target held this long at the end
+# point: the last tracker samples ("final") then show where the arm stopped.
+LINE_END_HOLD_S = 1.0
+
+
 @dataclass
 class Line(Task):
     end: np.ndarray = None
     speed: float = 0.02
+    hold_s: float = LINE_END_HOLD_S
 
     def target(self, t):
         length = float(np.linalg.norm(self.end - self.start))
@@ -52,6 +66,11 @@ class Line(Task):
         s = min(self.speed * t, length)
         velocity = direction * self.speed if self.speed * t < length else np.zeros(3)
         return self.start + direction * s, velocity
+
+    def tracked_until_s(self) -> float:
+        """The motion only: the hold at the end point is not tracking."""
+        move = float(np.linalg.norm(self.end - self.start)) / self.speed
+        return move if self.duration is None else min(move, self.duration)
 
 
 @dataclass
@@ -105,7 +124,7 @@ def make_task(rig_name: str, name: str, cfg: dict, overrides: dict | None = None
         if o.get("to") is not None:
             end = np.asarray(o["to"], float)
         speed = float(c.get("speed_m_s", 0.02))
-        duration = float(o.get("duration") or np.linalg.norm(end - start) / speed + 1.0)
+        duration = float(o.get("duration") or np.linalg.norm(end - start) / speed + LINE_END_HOLD_S)
         return Line(name, rig.target_t.TASK_SPACE, start, duration, duration, end=end, speed=speed)
     if name == "ellipse":
         e = Ellipse(name, rig.target_t.TASK_SPACE, np.zeros(3), None, 0.0, a=float(c["a"]), b=float(c["b"]),
@@ -124,86 +143,83 @@ def make_task(rig_name: str, name: str, cfg: dict, overrides: dict | None = None
 
 @dataclass
 class Sample:
-    t: float                  # s into the scored phase
-    error_px: np.ndarray      # target − end effector, tracker
-    error_mm: float | None    # |tip − target| from SIM_TRUTH, mm
+    """One tracker sample: the features of one image pair (scores: "tracker sample")."""
+    utime: int                # when its images were taken (the newest source_utime), µs
+    error_px: np.ndarray      # target − end effector (vertical2: reference − end effector), px
+
+
+@dataclass
+class TruthSample:
+    """One SIM_TRUTH message (scores: "truth sample")."""
+    utime: int                # the frame's instant, µs
+    error_mm: float | None    # |tip − target| of that instant, mm
+    position: np.ndarray      # rad
+    velocity: np.ndarray      # rad/s
 
 
 @dataclass
 class TaskRecord:
-    """Everything measured during one task's scored phase."""
+    """Everything received during one task's scored phase, and the window
+    [start_us, end_us] that says which of it is scored (scores.in_window).
+    end_us is None while the phase runs."""
     task: Task
+    start_us: int = 0
+    end_us: int | None = None
     samples: list[Sample] = field(default_factory=list)
-    positions: list[np.ndarray] = field(default_factory=list)    # ARM_STATUS q
-    velocities: list[np.ndarray] = field(default_factory=list)   # ARM_STATUS q̇
-    references: list[tuple[float, np.ndarray]] = field(default_factory=list)  # (t, reference), square waves
-    features: list[tuple[float, np.ndarray]] = field(default_factory=list)    # (t, ee features)
+    truth: list[TruthSample] = field(default_factory=list)
+    features: list[tuple[int, np.ndarray]] = field(default_factory=list)    # (image utime, ee features)
     lost: dict[str, int] = field(default_factory=dict)
 
+    def t(self, utime) -> np.ndarray:
+        """Time into the window, s, of utimes (µs)."""
+        return (np.asarray(utime, dtype=np.int64) - self.start_us) / 1e6
+
+    def scored(self, items: list) -> list:
+        """The items (each with a .utime or a leading utime) inside the window,
+        in the order of their instants (not of their arrival)."""
+        if not items:
+            return []
+        utime = [i.utime if hasattr(i, "utime") else i[0] for i in items]
+        end = self.end_us if self.end_us is not None else np.iinfo(np.int64).max
+        keep = scores.in_window(utime, self.start_us, end)
+        return [items[k] for k in np.argsort(utime, kind="stable") if keep[k]]
+
     def settled_at(self) -> float | None:
-        """First time after which |e| stays below the settle threshold (positioning)."""
-        task = self.task
-        inside = None
-        for s in self.samples:
-            if np.linalg.norm(s.error_px) < task.settle_error_px:
-                inside = s.t if inside is None else inside
-            else:
-                inside = None
-        return inside
+        """Settle time of the window so far (scores.settle_time_s)."""
+        samples = self.scored(self.samples)
+        return scores.settle_time_s(self.t([s.utime for s in samples]),
+                                    [scores.error_norm_px(s.error_px) for s in samples],
+                                    self.task.settle_error_px, self.task.settle_hold_s)
 
     def results(self, rig_name: str, law: str, joints) -> dict:
-        errs = np.array([np.linalg.norm(s.error_px) for s in self.samples]) if self.samples else np.array([np.nan])
-        mm = np.array([s.error_mm for s in self.samples if s.error_mm is not None])
-        q = np.array(self.positions) if self.positions else np.zeros((0, len(joints)))
-        qd = np.array(self.velocities) if self.velocities else np.zeros((0, len(joints)))
-        lo = np.array([j.min for j in joints])
-        hi = np.array([j.max for j in joints])
-        vmax = np.array([j.max_velocity for j in joints])
+        """The window's figures, each from its one definition in scores."""
+        samples, truth = self.scored(self.samples), self.scored(self.truth)
+        norms = np.array([scores.error_norm_px(s.error_px) for s in samples])
+        until = self.task.tracked_until_s()
+        span = scores.tracked(self.t([s.utime for s in samples]), until)
+        truth_span = scores.tracked(self.t([s.utime for s in truth]), until)
+        q = np.array([s.position for s in truth]) if truth else np.zeros((0, len(joints)))
+        qd = np.array([s.velocity for s in truth]) if truth else np.zeros((0, len(joints)))
         out = {
             "task": self.task.name, "rig": rig_name, "law": law,
-            "final_error_px": float(errs[-1]),
-            "rms_error_px": float(np.sqrt(np.mean(errs ** 2))),
-            "rms_error_mm": float(np.sqrt(np.mean(mm ** 2))) if mm.size else None,
-            "max_error_px": float(np.max(errs)),
+            "final_error_px": scores.final_error_px(norms),
+            "rms_error_px": scores.rms_error_px(norms[span]),
+            "rms_error_mm": scores.rms_error_mm([s.error_mm for s, k in zip(truth, truth_span) if k]),
+            "max_error_px": scores.max_error_px(norms[span]),
             "settle_time_s": self.settled_at() if isinstance(self.task, Positioning) else None,
-            "min_joint_limit_margin_rad": float(np.min(np.minimum(q - lo, hi - q))) if q.size else None,
-            "max_joint_speed_ratio": float(np.max(np.abs(qd) / vmax)) if qd.size else None,
+            "min_joint_limit_margin_rad": scores.joint_limit_margin_rad(q, [j.min for j in joints],
+                                                                        [j.max for j in joints]),
+            "max_joint_speed_ratio": scores.joint_speed_ratio(qd, [j.max_velocity for j in joints]),
             "messages_lost": dict(self.lost),
-            "samples": len(self.samples),
+            "samples": len(samples),
+            "scores": scores.VERSION,
         }
+        if until is not None:
+            out["tracked_s"] = until
         if isinstance(self.task, SquareWave):
-            out.update(square_wave_metrics(self.task, self.features))
+            feats = self.scored(self.features)
+            out.update(scores.square_wave_metrics(self.t([f[0] for f in feats]),
+                                                  [f[1][self.task.axis] for f in feats],
+                                                  self.task.center[self.task.axis], self.task.amplitude,
+                                                  self.task.frequency, self.task.level))
         return out
-
-
-def square_wave_metrics(task: SquareWave, features: list[tuple[float, np.ndarray]]) -> dict:
-    """Seed 2's figures of merit on the stepped axis: steady-state error (mean
-    |error| over the last quarter of each half period), 10–90 % rise time and
-    overshoot past the new level, averaged over the steps after the first."""
-    if not features:
-        return {"steady_state_error_px": None, "rise_time_s": None, "overshoot_px": None}
-    t = np.array([f[0] for f in features])
-    x = np.array([f[1][task.axis] for f in features])
-    half = 0.5 / task.frequency
-    steady, rises, overshoots = [], [], []
-    k = 1
-    while k * half < t[-1]:
-        t0, t1 = k * half, min((k + 1) * half, t[-1])
-        seg = (t >= t0) & (t < t1)
-        if seg.sum() < 5:
-            break
-        new = task.center[task.axis] + task.amplitude * task.level(t0 + 1e-9)
-        old = task.center[task.axis] + task.amplitude * task.level(t0 - 1e-9)
-        tail = seg & (t >= t1 - 0.25 * half)
-        steady.append(float(np.mean(np.abs(x[tail] - new))))
-        sign = np.sign(new - old)
-        progress = (x[seg] - old) * sign / abs(new - old)
-        ts = t[seg]
-        hit10 = ts[np.argmax(progress >= 0.1)] if np.any(progress >= 0.1) else None
-        hit90 = ts[np.argmax(progress >= 0.9)] if np.any(progress >= 0.9) else None
-        if hit10 is not None and hit90 is not None:
-            rises.append(float(hit90 - hit10))
-        overshoots.append(float(max(0.0, np.max((x[seg] - new) * sign))))
-        k += 1
-    mean = lambda v: float(np.mean(v)) if v else None
-    return {"steady_state_error_px": mean(steady), "rise_time_s": mean(rises), "overshoot_px": mean(overshoots)}

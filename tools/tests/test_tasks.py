@@ -5,7 +5,14 @@ import numpy as np
 import pytest
 
 from rigcommon.config import load_rig
-from rigtools.tasks import Ellipse, Line, Positioning, Sample, SquareWave, TaskRecord, make_task
+from rigtools.tasks import Ellipse, Line, Positioning, Sample, SquareWave, TaskRecord, TruthSample, make_task
+
+T0 = 1_800_000_000_000_000      # a window's start, µs (wall clock)
+
+
+def at(t: float) -> int:
+    """utime t seconds into the window."""
+    return T0 + round(t * 1e6)
 
 
 @pytest.fixture(scope="module")
@@ -58,26 +65,28 @@ def test_square_waves_follow_seed_2():
 
 def test_results_of_a_recorded_positioning(pc):
     task = make_task("powercube7", "positioning", pc.tasks)
-    rec = TaskRecord(task)
+    rec = TaskRecord(task, start_us=T0)
     for k in range(100):
         t = 0.1 * k
         err = 20.0 * math.exp(-t)                      # settles below 0.5 px at t = ln 40 = 3.69 s
-        rec.samples.append(Sample(t, np.array([err, 0, 0, 0]), err * 3.0))
-        rec.positions.append(np.zeros(7) + 0.1)
-        rec.velocities.append(np.full(7, 0.5))
+        rec.samples.append(Sample(at(t), np.array([err, 0, 0, 0])))
+        rec.truth.append(TruthSample(at(t), err * 3.0, np.zeros(7) + 0.1, np.full(7, 0.5)))
+    rec.end_us = at(9.9)
     res = rec.results("powercube7", "ksom", pc.joints)
-    assert res["final_error_px"] == pytest.approx(20 * math.exp(-9.9))
+    # final: the mean over the last 10 samples (t = 9.0 … 9.9 s), as the paper's Table 3 figure
+    assert res["final_error_px"] == pytest.approx(np.mean([20 * math.exp(-0.1 * k) for k in range(90, 100)]))
     assert res["max_error_px"] == pytest.approx(20)
     assert res["settle_time_s"] == pytest.approx(3.7)
     assert res["max_joint_speed_ratio"] == pytest.approx(0.5 / 2.618)
     assert res["min_joint_limit_margin_rad"] == pytest.approx(math.radians(50) + 0.1)
     assert res["rms_error_mm"] == pytest.approx(3 * res["rms_error_px"])
+    assert res["samples"] == 100
 
 
 def test_square_wave_figures():
     v2 = load_rig("vertical2")
     task = make_task("vertical2", "square-x", v2.tasks)
-    rec = TaskRecord(task)
+    rec = TaskRecord(task, start_us=T0, end_us=at(task.duration))
     half = 0.5 / task.frequency
     for k in range(int(task.duration * 100)):
         t = k / 100
@@ -86,9 +95,50 @@ def test_square_wave_figures():
         prev = task.target(t - since - 1e-6)[0] if t >= half else target
         # first-order response with a 2 px steady-state shortfall
         x = prev[0] + (target[0] - prev[0] - 2 * np.sign(target[0] - prev[0])) * (1 - math.exp(-since / 0.3))
-        rec.features.append((t, np.array([x, 15.0])))
+        rec.features.append((at(t), np.array([x, 15.0])))
     res = rec.results("vertical2", "pd", v2.joints)
     assert res["steady_state_error_px"] == pytest.approx(2.0, abs=0.05)
     # 10 % and 90 % of the 30 px step on a response that ends 2 px short: tau * ln 25
     assert res["rise_time_s"] == pytest.approx(0.3 * math.log(25), rel=0.02)
     assert res["overshoot_px"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_line_rms_covers_the_motion_and_final_the_hold(pc):
+    """The line's window ends with a hold at the end point: r.m.s. and max
+    score the motion only, the final error is the hold's last samples."""
+    task = make_task("powercube7", "line", pc.tasks, {"from": [0, 0.5, 0], "to": [0.02, 0.5, 0]})
+    assert task.tracked_until_s() == pytest.approx(1.0)          # 2 cm at 2 cm/s, then the hold
+    assert task.duration == pytest.approx(1.0 + task.hold_s)
+    rec = TaskRecord(task, start_us=T0, end_us=at(task.duration))
+    for k in range(int(task.duration * 30) + 1):
+        t = k / 30
+        moving = t <= 1.0
+        rec.samples.append(Sample(at(t), np.array([1.0 if moving else 0.01, 0, 0, 0])))
+        rec.truth.append(TruthSample(at(t), 2.0 if moving else 0.0, np.zeros(7), np.zeros(7)))
+    res = rec.results("powercube7", "ksom", pc.joints)
+    assert res["rms_error_px"] == pytest.approx(1.0)      # not diluted by the hold's 0.01 px
+    assert res["max_error_px"] == pytest.approx(1.0)
+    assert res["rms_error_mm"] == pytest.approx(2.0)
+    assert res["final_error_px"] == pytest.approx(0.01)   # where the arm ended up
+    assert res["tracked_s"] == pytest.approx(1.0)
+
+
+def test_ellipse_window_scores_by_image_instant_in_any_arrival_order(pc):
+    """Samples count when their image lies in [start, end]: one imaged before
+    the start (in flight from the approach) does not, one imaged at the end
+    and delivered last does, and arrival order changes nothing."""
+    task = make_task("powercube7", "ellipse", pc.tasks, {"duration": 1.0})
+    rec = TaskRecord(task, start_us=T0, end_us=at(1.0))
+    errors = {k: 1.0 + 0.1 * k for k in range(31)}                 # image k at k/30 s
+    rec.samples.append(Sample(at(-0.02), np.array([50.0, 0, 0, 0])))   # approach, arrives first
+    order = list(range(31))
+    order[-1], order[-2] = order[-2], order[-1]                     # the end's image overtaken
+    for k in order:
+        rec.samples.append(Sample(at(k / 30), np.array([0, 0, errors[k], 0])))
+    rec.samples.append(Sample(at(1.0) + 1, np.array([99.0, 0, 0, 0])))   # after the end
+    res = rec.results("powercube7", "ksom", pc.joints)
+    assert res["samples"] == 31
+    assert res["max_error_px"] == pytest.approx(errors[30])
+    assert res["final_error_px"] == pytest.approx(np.mean([errors[k] for k in range(21, 31)]))
+    assert res["rms_error_px"] == pytest.approx(math.sqrt(np.mean([e * e for e in errors.values()])))
+    assert res["settle_time_s"] is None and "tracked_s" not in res
