@@ -23,7 +23,7 @@ from .html_report import write_html, write_index  # noqa: E402
 from .logfile import resolve_log, sidecar  # noqa: E402
 from .messages import decode, read_log  # noqa: E402
 from .run_log import load_run  # noqa: E402
-from .results import COLUMNS, fmt, limit_violations  # noqa: E402
+from .results import COLUMNS, fmt, legend, limit_violations  # noqa: E402
 
 # Which result each of the paper's numbers is compared with.
 PAPER_KEYS = {"final_error_px": ("final_error_px", "final error (px)"),
@@ -196,6 +196,7 @@ def write_report(path: Path, rig_name: str | None = None, mcap: bool = False) ->
                "|" + "---|" * len(COLUMNS)]
         for r in results:
             md.append("| " + " | ".join(fmt(r.get(k), spec) for k, _, spec in COLUMNS) + " |")
+        md += ["", "What the figures mean:", ""] + [f"* {line}" for line in legend(results)]
         for r in results:
             for problem in limit_violations(r):
                 md.append(f"\n**LIMIT VIOLATION in {r['task']}: {problem}**")

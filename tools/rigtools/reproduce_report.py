@@ -19,7 +19,9 @@ from rigcommon.config import REPO_ROOT  # noqa: E402
 
 from .html_report import write_html  # noqa: E402
 from .report import ksom_figures, save  # noqa: E402
+from .results import legend  # noqa: E402
 from .run_log import load_run  # noqa: E402
+from .scores import joint_travel_rad  # noqa: E402
 
 POWERCUBE7_COLUMNS = ["ksom-min-norm", "ksom-weighted", "ksom-min-norm-ff", "ksom-weighted-ff",
                       "ibvs-global", "ibvs-global-ff", "ibvs-local"]
@@ -48,14 +50,15 @@ def cell(entry: dict | None, task: str, key: str, spec: str = "{:.3f}") -> str:
 
 
 def joint3_travel(entry: dict) -> dict[str, float]:
-    """Total |Δθ3| per task (rad), from SIM_TRUTH in the run's log."""
+    """Joint-3 travel per task (rad, scores.joint_travel_rad), from SIM_TRUTH
+    of the scored phase in the run's log."""
     out = {}
     if not Path(entry["log"]).exists():
         return out
     for task, s in load_run(entry["log"]).items():
         _, q = s.array("q")
         if q.ndim == 2 and q.shape[0] > 1:
-            out[task] = float(np.abs(np.diff(q[:, 2])).sum())
+            out[task] = joint_travel_rad(q[:, 2])
     return out
 
 
@@ -205,6 +208,9 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
            "Columns: the law, the map's weighting, `-ff` = with the target's image velocity fed forward.", ""]
     md += seed1_table(entries, cfg7, travel) + [""]
     md += ["## Seed 2 (PD + RBF gravity compensation, 2-DOF vertical arm)", ""] + seed2_table(entries) + [""]
+    md += ["What the figures mean (both tables):", ""] + [f"* {line}" for line in
+                                                          legend([r for e in entry_list for r in e["results"]])]
+    md += ["* joint-3 travel: Σ |Δθ3| over the scored phase (SIM_TRUTH)", ""]
     md += ["## Runs", "", "| experiment | command | exit | attempts | time (s) |", "|---|---|---|---|---|"]
     md += [f"| {e['label']} | `rig {e['command'].replace(str(REPO_ROOT) + '/', '')}` | {e['exit']} | "
            f"{e['attempts']}{' (' + e['first_failure'] + ')' if e.get('first_failure') else ''} | {e['seconds']:.0f} |"

@@ -1,5 +1,10 @@
-"""The results table, with the papers' numbers beside ours."""
+"""The results table, with the papers' numbers beside ours and a legend of
+what each figure means (the definitions are in `scores`)."""
 from __future__ import annotations
+
+import textwrap
+
+from .scores import LEGEND, VERSION
 
 
 COLUMNS = [("task", "task", "{}"), ("law", "law", "{}"), ("final_error_px", "final px", "{:.3f}"),
@@ -18,6 +23,17 @@ def paper_line(result, rig) -> str:
     if not paper:
         return ""
     return "  paper: " + ", ".join(f"{k} {v}" for k, v in paper.items())
+
+
+def legend(results: list[dict]) -> list[str]:
+    """One line per figure the table shows (and the square waves' figures when
+    there are any), from scores.LEGEND."""
+    keys = ["error"] + [key for key, _, _ in COLUMNS if key in LEGEND]
+    if any("steady_state_error_px" in r for r in results):
+        keys.append("steady_state_error_px")
+    old = [r["task"] for r in results if r.get("scores") != VERSION]
+    note = [f"(NB: {', '.join(old)} scored by an older rig, whose definitions differ: see tools/rigtools/scores.py)"]
+    return [LEGEND[k] for k in keys] + (note if old else [])
 
 
 def limit_violations(result: dict) -> list[str]:
@@ -61,3 +77,6 @@ def print_results(results: list[dict], rig) -> None:
               + (f"; ARM_STATUS position age p99 {max(ages):.1f} ms" if ages else "")
               + f"; STALE statuses {sum(t['status_stale'] for t in timed)}"
               + f"; simulator lag events {sum(t['sim_lag_events'] for t in timed)}")
+    print("  what the figures mean:")
+    for line in legend(results):
+        print(textwrap.fill(line, 110, initial_indent="    ", subsequent_indent="      "))

@@ -54,3 +54,17 @@ def test_joint_figures():
     assert scores.joint_travel_rad([0.0, 0.2, -0.1]) == pytest.approx(0.5)
     assert scores.joint_travel_rad([0.3]) is None
 
+
+def test_every_table_column_has_a_legend_line():
+    from rigtools.results import COLUMNS, legend
+    lines = legend([{"task": "square-x", "steady_state_error_px": 1.0}])
+    for key, title, _ in COLUMNS[2:]:
+        assert any(line.startswith(title + ":") for line in lines), title
+    assert any(line.startswith("steady-state px:") for line in lines)
+    assert lines[0].startswith("|e|:")
+
+
+def test_legend_flags_results_of_older_definitions():
+    from rigtools.results import legend
+    assert not any("older rig" in line for line in legend([{"task": "line", "scores": scores.VERSION}]))
+    assert "line" in legend([{"task": "line"}])[-1] and "older rig" in legend([{"task": "line"}])[-1]
