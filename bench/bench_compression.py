@@ -27,7 +27,7 @@ from PIL import Image
 
 import rig
 from rigcommon.config import REPO_ROOT
-from rigtools.logfile import record, resolve_log
+from rigtools.logs.logfile import record, resolve_log
 from rigtools.messages import read_log
 
 

@@ -37,7 +37,7 @@ import numpy as np
 import rig
 from rigcommon.config import REPO_ROOT, load_rig
 from rigcommon.netns import require_isolated
-from rigtools.logfile import resolve_log
+from rigtools.logs.logfile import resolve_log
 from rigtools.messages import read_log
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from rigcommon.config import REPO_ROOT
 from rigcommon.netns import require_isolated
-from rigtools.logfile import HEADER, iter_events, resolve_log
+from rigtools.logs.logfile import HEADER, iter_events, resolve_log
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
 

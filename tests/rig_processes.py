@@ -10,9 +10,9 @@ import numpy as np
 
 import rig
 from rigcommon.config import REPO_ROOT, lcm_url
-from rigtools.launcher import default_law
-from rigtools.process_table import process_specs
-from rigtools.procs import ManagedProcess
+from rigtools.orchestration.launcher import default_law
+from rigtools.orchestration.process_table import process_specs
+from rigtools.orchestration.procs import ManagedProcess
 
 READY_TIMEOUT_S = 60
 

@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 from rigcommon.config import REPO_ROOT
-from rigtools.hosts import Hosts
+from rigtools.orchestration.hosts import Hosts
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
 LCM_URL = "udpm://239.255.76.67:7667?ttl=1"

@@ -87,7 +87,7 @@ def test_the_machine_lock_dies_with_its_holder(tmp_path):
     lock = tmp_path / "rig.lock"
     env = dict(os.environ, RIG_MACHINE_LOCK=str(lock))
     holder = subprocess.Popen([str(REPO_ROOT / ".venv" / "bin" / "python"), "-c",
-                               "import time; from rigtools.machine_lock import MachineLock\n"
+                               "import time; from rigtools.orchestration.machine_lock import MachineLock\n"
                                "MachineLock().acquire(); print('held', flush=True); time.sleep(600)"],
                               env=env, stdout=subprocess.PIPE, text=True)
     try:
@@ -99,7 +99,7 @@ def test_the_machine_lock_dies_with_its_holder(tmp_path):
     finally:
         holder.kill()
         holder.wait()
-    from rigtools.machine_lock import MachineLock
+    from rigtools.orchestration.machine_lock import MachineLock
     again = MachineLock(lock)
     again.acquire()                        # would raise ConfigError if the dead holder still held it
     again.release()

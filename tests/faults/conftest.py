@@ -90,7 +90,7 @@ class ArmRig:
 
         from rig_processes import READY_TIMEOUT_S
         from rigcommon.config import process_config
-        from rigtools.process_table import process_specs
+        from rigtools.orchestration.process_table import process_specs
         k = next(i for i, p in enumerate(self.procs) if p.name == "arm_bridge")
         old_session = self.session
         self.procs[k].stop()

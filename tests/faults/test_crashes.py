@@ -9,7 +9,7 @@ import time
 import pytest
 
 from rigcommon.config import process_config
-from rigtools.process_table import names_for
+from rigtools.orchestration.process_table import names_for
 
 from .rig_run import limit_margin, motion_frames_after, speed_ratio, time_to_rest
 

@@ -53,7 +53,7 @@ def test_ten_percent_lcm_loss_on_every_link(tmp_path, fault_row):
 
 def test_five_ms_lcm_delay_on_every_link(tmp_path, fault_row):
     """5 ± 5 ms on every link without sch_netem: each host's LCM packets from the
-    others are dropped by nftables and delivered again by rigtools.delay_relay.
+    others are dropped by nftables and delivered again by rigtools.orchestration.delay_relay.
     The delay is checked twice: by the relays (held time) and by the control
     host's logger (publisher utime to arrival, links.md)."""
     out = tmp_path / "results.json"
@@ -77,7 +77,7 @@ def test_five_ms_lcm_delay_on_every_link(tmp_path, fault_row):
           and 4.0 <= added <= 8.0 and (r.get("max_joint_speed_ratio") or 2) <= 1)
     fault_row("LCM delay 5 ± 5 ms on every link",
               "three hosts; each host's LCM packets from the others dropped (nftables) and re-delivered "
-              "after U(0, 10) ms in order (rigtools.delay_relay; no sch_netem here), ksom positioning",
+              "after U(0, 10) ms in order (rigtools.orchestration.delay_relay; no sch_netem here), ksom positioning",
               "positioning converges; the logger sees the delay on every cross-host link",
               f"final {final:.3f} px; relays held p50 {', '.join(f'{h:.1f}' for h in held)} ms; "
               f"the robot → control link adds {added:.2f} ms (ARM_STATUS p50 at the control host's logger)", ok)

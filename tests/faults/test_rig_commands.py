@@ -15,7 +15,7 @@ import pytest
 
 import rig
 from rigcommon.config import REPO_ROOT
-from rigtools.procs import ManagedProcess
+from rigtools.orchestration.procs import ManagedProcess
 
 S = rig.joint_status_t
 V, T = rig.joint_command_t.VELOCITY, rig.joint_command_t.TORQUE

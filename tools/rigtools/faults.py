@@ -27,7 +27,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from .launcher import reexec_isolated
+    from .orchestration.launcher import reexec_isolated
     reexec_isolated()
     shutil.rmtree(OUT, ignore_errors=True)
     OUT.mkdir(parents=True)

@@ -78,7 +78,7 @@ def read_log(path, channel_regex: str | None = None):
     """Yields the events (eventnum, timestamp, channel, data) of a plain or
     zstd-compressed log (logfile.py; `X.lcmlog` finds `X.lcmlog.zst`, a run
     folder its log), optionally only channels matching a regex."""
-    from .logfile import iter_events
+    from .logs.logfile import iter_events
 
     pattern = re.compile(channel_regex) if channel_regex else None
     for event in iter_events(path):

@@ -19,7 +19,7 @@ def recorded_run(tmp_path_factory):
     features, commands, controller and process status, target) and the
     folder real results."""
     from rig_processes import Bus, started, wait_accepting
-    from rigtools.process_table import names_for
+    from rigtools.orchestration.process_table import names_for
 
     run_dir = tmp_path_factory.mktemp("runs") / "20261216-000000"
     run_dir.mkdir()

@@ -49,9 +49,9 @@ def test_reproduce_keeps_the_newest_run_with_compressed_logs_only(tmp_path):
 
     import lcm
 
-    from rigtools.logfile import is_compressed
+    from rigtools.logs.logfile import is_compressed
     from rigtools.messages import read_log
-    from rigtools.reproduce import keep_compressed
+    from rigtools.scoring.reproduce import keep_compressed
 
     label = tmp_path / "ksom-min-norm"
     make_runs(label, ["20261201-100000", "20261202-100000"])

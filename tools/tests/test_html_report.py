@@ -13,7 +13,7 @@ import pytest
 from PIL import Image
 
 from rigcommon.config import REPO_ROOT, load_rig
-from rigtools.reproduce_report import write_report as write_reproduction
+from rigtools.scoring.reproduce_report import write_report as write_reproduction
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -12,7 +12,7 @@ import zstandard
 
 import rig
 from rigcommon.config import REPO_ROOT, lcm_url
-from rigtools.logfile import is_compressed
+from rigtools.logs.logfile import is_compressed
 from rigtools.messages import log_stats, read_log
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")

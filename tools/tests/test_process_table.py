@@ -13,8 +13,9 @@ import pytest
 
 import rig
 from rigcommon.config import RIG_NAMES, REPO_ROOT, load_rig
-from rigtools import distributed, launcher, process_replay, process_table, replay
-from rigtools.process_table import EVERY_REMOTE_HOST, Process, Replay, Settings, process_specs
+from rigtools.orchestration import distributed, launcher, process_table
+from rigtools.logs import process_replay, replay
+from rigtools.orchestration.process_table import EVERY_REMOTE_HOST, Process, Replay, Settings, process_specs
 
 URL = "udpm://239.255.76.67:7697?ttl=0"      # this module's own bus
 

@@ -11,7 +11,7 @@ import pytest
 
 import rig
 from rigcommon.config import REPO_ROOT, lcm_url
-from rigtools.spy_model import SpyModel, message_fields
+from rigtools.monitor.spy_model import SpyModel, message_fields
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rigcommon.config import load_rig
-from rigtools.tasks import Ellipse, Line, Positioning, Sample, SquareWave, TaskRecord, make_task
+from rigtools.scoring.tasks import Ellipse, Line, Positioning, Sample, SquareWave, TaskRecord, make_task
 
 
 @pytest.fixture(scope="module")

@@ -2,15 +2,10 @@
 the LED colours, seen by the rig's configured cameras, as image_t messages."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pybullet as p
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
-import pybullet_camera  # noqa: E402
-
-import rig  # noqa: E402  (generated LCM types)
+import rig  # (generated LCM types)
+from sim_arm import offline_render
 
 
 class LedScene:
@@ -18,10 +13,10 @@ class LedScene:
         self.rig = rig_cfg
         self.client = p.connect(p.DIRECT)
         leds = rig_cfg.leds
-        self.ee = pybullet_camera.add_sphere(self.client, [0, 0.5, 0], led_radius, leds["end_effector"]["color"])
+        self.ee = offline_render.add_sphere(self.client, [0, 0.5, 0], led_radius, leds["end_effector"]["color"])
         self.target = None
         if "target" in leds:
-            self.target = pybullet_camera.add_sphere(self.client, [0, 0.6, 0], led_radius, leds["target"]["color"])
+            self.target = offline_render.add_sphere(self.client, [0, 0.6, 0], led_radius, leds["target"]["color"])
 
     def close(self):
         p.disconnect(self.client)
@@ -35,8 +30,8 @@ class LedScene:
                                               physicsClientId=self.client)
 
     def image(self, camera, utime: int, seq: int, supersample: int = 4) -> "rig.image_t":
-        rgb = pybullet_camera.render_image(self.client, camera, supersample=supersample, flat=True,
-                                           background=(28, 28, 32))
+        rgb = offline_render.render_image(self.client, camera, supersample=supersample, flat=True,
+                                          background=(28, 28, 32))
         msg = rig.image_t()
         msg.utime, msg.seq = int(utime), int(seq)
         msg.height, msg.width = rgb.shape[:2]

@@ -16,7 +16,6 @@ from rigcommon.config import load_rig
 from rigcommon.config import parse_camera
 
 ROOT = Path(__file__).resolve().parents[2]
-TOOL = ROOT / "vision_proc" / "tools" / "render_calibration.py"
 BINARY = Path(os.environ.get("VISION_CALIBRATE_BIN", ROOT / "build" / "vision_proc" / "vision_calibrate"))
 
 
@@ -24,8 +23,8 @@ BINARY = Path(os.environ.get("VISION_CALIBRATE_BIN", ROOT / "build" / "vision_pr
 def test_stereo_calibration_recovers_the_configured_cameras(tmp_path, seed):
     if not BINARY.exists():
         pytest.fail(f"{BINARY} is not built: run `make build` (or set VISION_CALIBRATE_BIN)")
-    subprocess.run([sys.executable, str(TOOL), "--rig", "powercube7", "--out", str(tmp_path), "--seed", str(seed)],
-                   check=True, capture_output=True, timeout=120)
+    subprocess.run([sys.executable, "-m", "sim_arm.render_calibration", "--rig", "powercube7", "--out", str(tmp_path),
+                    "--seed", str(seed)], check=True, capture_output=True, timeout=120)
     out, report = tmp_path / "calibrated.yaml", tmp_path / "report.json"
     run = subprocess.run([str(BINARY), "--rig", "powercube7", "--images", str(tmp_path), "--output", str(out),
                           "--report", str(report)], capture_output=True, text=True, timeout=120)

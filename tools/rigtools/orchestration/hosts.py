@@ -97,7 +97,7 @@ class Hosts:
     def delay_incoming(self, delay_s: float, jitter_s: float, lcm_group: str, stats_dir=None) -> None:
         """Every host receives the others' LCM traffic `delay_s` ± `jitter_s` late
         (uniform, order kept): nftables drops it at the input hook and a
-        rigtools.delay_relay in the host delivers it again after the delay
+        rigtools.orchestration.delay_relay in the host delivers it again after the delay
         (this kernel has no sch_netem). The links' MTU goes to 65535 so that an
         LCM datagram is one frame for the relay."""
         import sys
@@ -111,7 +111,7 @@ class Hosts:
                          f"add rule inet rig_delay incoming iifname {INSIDE} ip saddr != {self.address(name)} "
                          f"ip daddr {lcm_group} drop"):
                 sh(*self.enter(name, "nft", *rule.split()))
-            argv = [sys.executable, "-m", "rigtools.delay_relay", "--iface", INSIDE, "--own", self.address(name),
+            argv = [sys.executable, "-m", "rigtools.orchestration.delay_relay", "--iface", INSIDE, "--own", self.address(name),
                     "--group", lcm_group, "--delay-ms", str(1e3 * delay_s), "--jitter-ms", str(1e3 * jitter_s),
                     "--seed", str(self.names.index(name))]
             if stats_dir is not None:

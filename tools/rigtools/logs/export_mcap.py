@@ -36,8 +36,8 @@ import rig
 from rigcommon.config import load_rig
 
 from .logfile import resolve_log, sidecar
-from .messages import decode
-from .messages import read_log
+from ..messages import decode
+from ..messages import read_log
 
 SCHEMAS = Path(__file__).with_name("foxglove_schemas")
 ENCODINGS = {rig.image_t.RGB8: ("rgb8", 3), rig.image_t.GRAY8: ("mono8", 1)}

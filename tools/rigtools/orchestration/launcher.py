@@ -24,14 +24,14 @@ from rigcommon.netns import isolation_problem
 
 from . import prestart, process_table
 from .machine_lock import MachineLock
-from .messages import ChannelStats, read_log
-from .models import analyze, ensure_model
+from ..messages import ChannelStats, read_log
+from ..models import analyze, ensure_model
 from .process_table import VENV_BIN, realtime_available
 from .procs import ManagedProcess, describe_exit
-from .results import print_results
-from .scenario import Scenario, progress_printer
-from .tasks import TASKS, make_task
-from .timing import windows_for
+from ..scoring.results import print_results
+from ..scoring.scenario import Scenario, progress_printer
+from ..scoring.tasks import TASKS, make_task
+from ..scoring.timing import windows_for
 
 READY_TIMEOUT_S = 60.0
 
@@ -342,7 +342,7 @@ def write_results(args, run_dir: Path, results: list[dict], rig_cfg) -> None:
     print()
     print_results(results, rig_cfg)
     if not args.no_report:
-        from .report import write_report
+        from ..scoring.report import write_report
         report = write_report(run_dir)
         say(f"report: {report}")
 

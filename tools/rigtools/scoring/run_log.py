@@ -10,7 +10,7 @@ import numpy as np
 import rig
 from rigcommon.config import channel
 
-from .messages import read_log
+from ..messages import read_log
 
 
 @dataclass

@@ -20,8 +20,8 @@ import numpy as np  # noqa: E402
 from rigcommon.config import load_rig  # noqa: E402
 
 from .html_report import write_html, write_index  # noqa: E402
-from .logfile import resolve_log, sidecar  # noqa: E402
-from .messages import decode, read_log  # noqa: E402
+from ..logs.logfile import resolve_log, sidecar  # noqa: E402
+from ..messages import decode, read_log  # noqa: E402
 from .run_log import load_run  # noqa: E402
 from .results import COLUMNS, fmt, limit_violations  # noqa: E402
 
@@ -183,7 +183,7 @@ def write_report(path: Path, rig_name: str | None = None, mcap: bool = False) ->
     rig_name = rig_name or (results[0]["rig"] if results else "powercube7")
     rig = load_rig(rig_name)
     if mcap:
-        from .export_mcap import export
+        from ..logs.export_mcap import export
         export(log, folder / "rig.mcap", rig_name)
     series = load_run(log)
     figures = []
@@ -209,7 +209,7 @@ def write_report(path: Path, rig_name: str | None = None, mcap: bool = False) ->
     out = folder / "report.md"
     out.write_text("\n".join(md) + "\n")
     write_html(out, folder / "report.html", f"Run report: {folder.name}")
-    from .clean import RUN_NAME
+    from ..logs.clean import RUN_NAME
     if RUN_NAME.fullmatch(folder.name):
         write_index(folder.parent)
     return out

@@ -14,7 +14,7 @@ import rig
 from rigcommon.config import channel, lcm_url, load_rig
 from rigcommon.netns import require_isolated
 
-from .messages import SequenceCounter
+from ..messages import SequenceCounter
 from .tasks import TASKS, Positioning, Sample, SquareWave, TaskRecord, make_task
 
 PUBLISH_PERIOD_S = 0.02

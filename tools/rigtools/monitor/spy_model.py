@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass, field
 
-from .messages import SequenceCounter, decode
+from ..messages import SequenceCounter, decode
 
 WINDOW_S = 2.0
 

@@ -14,7 +14,7 @@ import lcm
 from rigcommon.config import lcm_url
 from rigcommon.netns import require_isolated
 
-from .messages import read_log
+from ..messages import read_log
 from .spy_model import ChannelView, SpyModel, format_table, message_fields
 
 

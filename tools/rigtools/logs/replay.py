@@ -15,8 +15,8 @@ import lcm
 from rigcommon.config import channel, lcm_url
 from rigcommon.netns import require_isolated
 
-from . import process_table
-from .messages import read_log
+from ..orchestration import process_table
+from ..messages import read_log
 
 BRIDGE_PROBE_S = 1.5
 

@@ -16,7 +16,7 @@ import numpy as np
 import pybullet as p
 
 # One OpenCV → OpenGL mapping for the whole rig: the simulator's.
-from sim_arm.camera_render import projection_matrix, view_matrix
+from .camera_render import projection_matrix, view_matrix
 
 
 def render_image(client: int, camera, supersample: int = 1, flat: bool = False,

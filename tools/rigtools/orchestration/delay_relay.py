@@ -1,7 +1,7 @@
 """Delays the LCM traffic one host of the distributed rig receives from the
 others: 5 ± 5 ms on every link, without sch_netem (this kernel has none).
 
-Runs inside a host's namespace (rigtools.hosts.Hosts.delay_incoming starts
+Runs inside a host's namespace (rigtools.orchestration.hosts.Hosts.delay_incoming starts
 it). An nftables rule drops the LCM packets arriving from other hosts at the
 input hook; this relay reads the same packets from an AF_PACKET socket on the
 host's link (which sees them before netfilter), holds each for a delay drawn
@@ -13,7 +13,7 @@ an earlier large message of the same sender, because LCM reassembles one
 fragmented message per sender at a time. The links' MTU is raised so that
 one LCM datagram is one frame.
 
-    python -m rigtools.delay_relay --iface rig-eth0 --own 10.77.0.2 --delay-ms 5 --jitter-ms 5
+    python -m rigtools.orchestration.delay_relay --iface rig-eth0 --own 10.77.0.2 --delay-ms 5 --jitter-ms 5
 """
 from __future__ import annotations
 

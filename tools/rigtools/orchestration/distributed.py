@@ -22,7 +22,7 @@ from rigcommon.config import lcm_url
 
 from . import launcher
 from .hosts import Hosts
-from .messages import read_log
+from ..messages import read_log
 from .process_table import HOSTS, LAUNCHER_HOST, host_log, host_of
 
 
@@ -106,7 +106,7 @@ def run(args) -> int:
             group = re.match(r"udpm://([0-9.]+)", url).group(1)
             hosts.delay_incoming(*delay, group, stats_dir=args.runs_dir)
             launcher.say(f"every host receives the others' LCM traffic {1e3 * delay[0]:g} ± "
-                         f"{1e3 * delay[1]:g} ms late (nftables + rigtools.delay_relay)")
+                         f"{1e3 * delay[1]:g} ms late (nftables + rigtools.orchestration.delay_relay)")
         for name in HOSTS:
             launcher.say(f"host {name}: {hosts.address(name)} (namespace of pid {hosts.holders[name].pid})")
         argv = hosts.enter(LAUNCHER_HOST, str(launcher.VENV_BIN / "rig"), "run", *passthrough, "--lcm-url", url,

@@ -20,8 +20,8 @@ import lcm
 import rig
 from rigcommon.config import RIG_NAMES, channel, load_rig
 
-from . import process_table
-from .messages import decode, read_log
+from ..orchestration import process_table
+from ..messages import decode, read_log
 
 
 @dataclass
@@ -59,7 +59,7 @@ def recorded_model(log: Path) -> str:
         argv = json.loads(launch.read_text())["processes"]["controller"]
         if "--model" in argv:
             return argv[argv.index("--model") + 1]
-    from .models import ensure_model
+    from ..models import ensure_model
     return str(ensure_model(guess_rig(log)))
 
 

@@ -71,6 +71,6 @@ def run(args) -> int:
     print(f"rig clean: {'would free' if args.dry_run else 'freed'} {freed / 1e6:.1f} MB in {len(deleted)} run "
           f"folders; {kept} left in {runs_dir}")
     if not args.dry_run and runs_dir.is_dir():
-        from .html_report import write_index
+        from ..scoring.html_report import write_index
         write_index(runs_dir)
     return 0

@@ -22,11 +22,10 @@ import numpy as np
 import pybullet as p
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import pybullet_camera  # noqa: E402
+from rigcommon.config import load_rig
+from rigcommon.kinematics import rotation_from_rvec
 
-from rigcommon.config import load_rig  # noqa: E402
-from rigcommon.kinematics import rotation_from_rvec  # noqa: E402
+from .offline_render import render_image
 
 
 def write_png(path: Path, gray: np.ndarray) -> None:
@@ -117,7 +116,7 @@ def main(argv=None) -> int:
             quat = quaternion(r)
             p.resetBasePositionAndOrientation(board, t.tolist(), quat, physicsClientId=client)
             for cam in rig.cameras:
-                rgb = pybullet_camera.render_image(client, cam, supersample=a.supersample, flat=True)
+                rgb = render_image(client, cam, supersample=a.supersample, flat=True)
                 gray = np.rint(rgb.astype(float).mean(axis=2)).astype(np.uint8)
                 write_png(a.out / f"{cam.name}_{k:03d}.png", gray)
             records.append({"rvec": rvec_from_rotation(r).tolist(), "tvec": t.tolist()})

@@ -24,10 +24,10 @@ from rigcommon.config import REPO_ROOT, RIG_NAMES, config_hash, lcm_url
 from rigcommon.heartbeat import Heartbeat
 from rigcommon.netns import require_isolated
 
-from .lcm_tools import requested_recv_buf, socket_recv_buffers
-from .procs import die_with_parent
+from .recv_buffer import requested_recv_buf, socket_recv_buffers
+from ..orchestration.procs import die_with_parent
 from .logfile import DEFAULT_LEVEL, SUFFIX, sidecar
-from .messages import log_stats
+from ..messages import log_stats
 
 
 def add_arguments(parser) -> None:

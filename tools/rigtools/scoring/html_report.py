@@ -164,7 +164,7 @@ def headline(run_dir: Path) -> dict:
 
 def write_index(runs_dir: Path) -> Path:
     """runs/index.html: every run folder, newest first, with its headline figures."""
-    from .clean import run_folders
+    from ..logs.clean import run_folders
     runs_dir = Path(runs_dir)
     rows = []
     for run_dir in reversed(run_folders(runs_dir)):

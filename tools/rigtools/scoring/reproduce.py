@@ -21,7 +21,7 @@ from pathlib import Path
 
 from rigcommon.config import REPO_ROOT, load_rig, process_config
 
-from . import models
+from .. import models
 from .reproduce_report import write_report
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
@@ -77,8 +77,8 @@ def train(weighting: str, reuse: bool) -> tuple[Path, float]:
 
 def keep_compressed(label_runs: Path) -> None:
     """The newest run folder of an experiment only, with compressed logs only."""
-    from .clean import prune
-    from .logfile import compress
+    from ..logs.clean import prune
+    from ..logs.logfile import compress
     if not label_runs.is_dir():
         return
     prune(label_runs, keep=1)
