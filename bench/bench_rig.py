@@ -51,7 +51,7 @@ def run_rig(runs: Path, *args: str) -> tuple[Path, list[dict]]:
 
 
 def timing_figures(results: list[dict]) -> dict:
-    """From the launcher's judgement of the log (tools/rigtools/timing.py), over every scored window."""
+    """From the launcher's judgement of the log (tools/rigtools/scoring/timing.py), over every scored window."""
     timing = [r["timing"] for r in results]
     out = {f"camera_hz_min_{ch.lower()}": min(t["camera_hz"][ch] for t in timing) for ch in timing[0]["camera_hz"]}
     ages = [t["position_age_p99_ms"] for t in timing if t["position_age_p99_ms"] is not None]

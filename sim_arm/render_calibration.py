@@ -1,4 +1,3 @@
-#!/usr/bin/env python3
 """Render a checkerboard at N poses through the rig's configured cameras with
 pybullet's CPU renderer, for vision_calibrate.
 
@@ -8,7 +7,7 @@ Writes DIR/<camera>_NNN.png (8-bit grey) and DIR/poses.yaml: the board
 corner, x along a row, y down the columns, z into the board). Pose 0 is the
 reference that fixes the world frame for the calibrated extrinsics.
 
-    .venv/bin/python vision_proc/tools/render_calibration.py --rig powercube7 --out /tmp/calib
+    .venv/bin/python -m sim_arm.render_calibration --rig powercube7 --out /tmp/calib
 """
 from __future__ import annotations
 

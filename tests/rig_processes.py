@@ -1,5 +1,6 @@
 """Starting real rig processes for integration tests, the way the launcher
-does (the process table, tools/rigtools/process_table.py), and a small LCM client."""
+does (the process table, tools/rigtools/orchestration/process_table.py), and
+a small LCM client."""
 from __future__ import annotations
 
 import time

@@ -1,2 +1,5 @@
-"""The `rig` command and the rig's Python tools (launcher, logger, replay, spy,
-scenario, report — added as the issues land)."""
+"""The `rig` command (cli.py) and the rig's Python tools, by what they are for:
+orchestration/ (starting and stopping the processes), logs/ (recording,
+replaying, converting and cleaning up logs), monitor/ (rig spy), scoring/
+(the papers' tasks, scores, reports and reproduction). messages.py and
+models.py serve all of them."""

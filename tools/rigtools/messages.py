@@ -76,7 +76,7 @@ class ChannelStats:
 
 def read_log(path, channel_regex: str | None = None):
     """Yields the events (eventnum, timestamp, channel, data) of a plain or
-    zstd-compressed log (logfile.py; `X.lcmlog` finds `X.lcmlog.zst`, a run
+    zstd-compressed log (logs/logfile.py; `X.lcmlog` finds `X.lcmlog.zst`, a run
     folder its log), optionally only channels matching a regex."""
     from .logs.logfile import iter_events
 

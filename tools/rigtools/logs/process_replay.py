@@ -1,6 +1,6 @@
 """Process replay (openpilot's idea on LCM's file provider): run a process
-whose entry in process_table.py has a `replay` (vision_proc, the controller)
-lock-step on the inputs recorded in a log — it reads them through
+whose entry in orchestration/process_table.py has a `replay` (vision_proc, the
+controller) lock-step on the inputs recorded in a log — it reads them through
 `file://...?speed=0`, which never skips an event, and publishes into a second,
 write-mode file instance — then compare its outputs with the outputs recorded
 in the log, field by field with a tolerance."""
@@ -26,7 +26,7 @@ from ..messages import decode, read_log
 
 @dataclass
 class ReplayConfig:
-    """One process's replay, from its entry in process_table.py for one rig."""
+    """One process's replay, from its entry in orchestration/process_table.py for one rig."""
     name: str
     argv: list[str]
     inputs: list[str]

@@ -5,7 +5,7 @@ runs for, what it waits for before it starts, its stop ranks, its real-time
 class, its host in `rig run-distributed` and, for process replay, the LCM
 channels it reads and publishes. `rig run` / `rig up` (launcher.py), the
 pre-start checks (prestart.py), `rig run-distributed` (distributed.py),
-`rig replay --process` (process_replay.py) and the tests all read PROCESSES.
+`rig replay --process` (logs/process_replay.py) and the tests all read PROCESSES.
 
 Adding a process is one entry in PROCESSES: the launcher starts it in table
 order, waits for it to say RUNNING on PROCESS_STATUS (every process does;
