@@ -1,5 +1,6 @@
 """Starting real rig processes for integration tests, the way the launcher
-does (the process table, tools/rigtools/process_table.py), and a small LCM client."""
+does (the process table, tools/rigtools/orchestration/process_table.py), and
+a small LCM client."""
 from __future__ import annotations
 
 import time
@@ -10,9 +11,9 @@ import numpy as np
 
 import rig
 from rigcommon.config import REPO_ROOT, lcm_url
-from rigtools.launcher import default_law
-from rigtools.process_table import process_specs
-from rigtools.procs import ManagedProcess
+from rigtools.orchestration.launcher import default_law
+from rigtools.orchestration.process_table import process_specs
+from rigtools.orchestration.procs import ManagedProcess
 
 READY_TIMEOUT_S = 60
 

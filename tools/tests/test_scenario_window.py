@@ -10,9 +10,9 @@ import pytest
 
 import rig
 from rigcommon.config import channel
-from rigtools import scores
-from rigtools.scenario import Scenario
-from rigtools.tasks import make_task
+from rigtools.scoring import scores
+from rigtools.scoring.scenario import Scenario
+from rigtools.scoring.tasks import make_task
 
 FRAME_S = 0.01        # images every 10 ms ...
 LATENCY_S = 0.03      # ... their features 30 ms later: three always in flight

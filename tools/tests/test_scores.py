@@ -1,10 +1,10 @@
-"""The figures' definitions (rigtools.scores), one by one."""
+"""The figures' definitions (rigtools.scoring.scores), one by one."""
 import math
 
 import numpy as np
 import pytest
 
-from rigtools import scores
+from rigtools.scoring import scores
 
 
 def test_pixel_error_is_the_norm_over_the_four_stereo_coordinates():
@@ -56,7 +56,7 @@ def test_joint_figures():
 
 
 def test_every_table_column_has_a_legend_line():
-    from rigtools.results import COLUMNS, legend
+    from rigtools.scoring.results import COLUMNS, legend
     lines = legend([{"task": "square-x", "steady_state_error_px": 1.0}])
     for key, title, _ in COLUMNS[2:]:
         assert any(line.startswith(title + ":") for line in lines), title
@@ -65,6 +65,6 @@ def test_every_table_column_has_a_legend_line():
 
 
 def test_legend_flags_results_of_older_definitions():
-    from rigtools.results import legend
+    from rigtools.scoring.results import legend
     assert not any("older rig" in line for line in legend([{"task": "line", "scores": scores.VERSION}]))
     assert "line" in legend([{"task": "line"}])[-1] and "older rig" in legend([{"task": "line"}])[-1]

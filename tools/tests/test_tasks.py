@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rigcommon.config import load_rig
-from rigtools.tasks import Ellipse, Line, Positioning, Sample, SquareWave, TaskRecord, TruthSample, make_task
+from rigtools.scoring.tasks import Ellipse, Line, Positioning, Sample, SquareWave, TaskRecord, TruthSample, make_task
 
 T0 = 1_800_000_000_000_000      # a window's start, µs (wall clock)
 

@@ -16,7 +16,7 @@ import rig
 from rigcommon.config import channel, lcm_url, load_rig
 from rigcommon.netns import require_isolated
 
-from .messages import SequenceCounter
+from ..messages import SequenceCounter
 from . import scores
 from .tasks import TASKS, Positioning, Sample, SquareWave, TaskRecord, TruthSample, make_task
 

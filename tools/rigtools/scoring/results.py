@@ -32,7 +32,7 @@ def legend(results: list[dict]) -> list[str]:
     if any("steady_state_error_px" in r for r in results):
         keys.append("steady_state_error_px")
     old = [r["task"] for r in results if r.get("scores") != VERSION]
-    note = [f"(NB: {', '.join(old)} scored by an older rig, whose definitions differ: see tools/rigtools/scores.py)"]
+    note = [f"(NB: {', '.join(old)} scored by an older rig, whose definitions differ: see tools/rigtools/scoring/scores.py)"]
     return [LEGEND[k] for k in keys] + (note if old else [])
 
 

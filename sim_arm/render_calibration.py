@@ -1,4 +1,3 @@
-#!/usr/bin/env python3
 """Render a checkerboard at N poses through the rig's configured cameras with
 pybullet's CPU renderer, for vision_calibrate.
 
@@ -8,7 +7,7 @@ Writes DIR/<camera>_NNN.png (8-bit grey) and DIR/poses.yaml: the board
 corner, x along a row, y down the columns, z into the board). Pose 0 is the
 reference that fixes the world frame for the calibrated extrinsics.
 
-    .venv/bin/python vision_proc/tools/render_calibration.py --rig powercube7 --out /tmp/calib
+    .venv/bin/python -m sim_arm.render_calibration --rig powercube7 --out /tmp/calib
 """
 from __future__ import annotations
 
@@ -22,11 +21,10 @@ import numpy as np
 import pybullet as p
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import pybullet_camera  # noqa: E402
+from rigcommon.config import load_rig
+from rigcommon.kinematics import rotation_from_rvec
 
-from rigcommon.config import load_rig  # noqa: E402
-from rigcommon.kinematics import rotation_from_rvec  # noqa: E402
+from .offline_render import render_image
 
 
 def write_png(path: Path, gray: np.ndarray) -> None:
@@ -117,7 +115,7 @@ def main(argv=None) -> int:
             quat = quaternion(r)
             p.resetBasePositionAndOrientation(board, t.tolist(), quat, physicsClientId=client)
             for cam in rig.cameras:
-                rgb = pybullet_camera.render_image(client, cam, supersample=a.supersample, flat=True)
+                rgb = render_image(client, cam, supersample=a.supersample, flat=True)
                 gray = np.rint(rgb.astype(float).mean(axis=2)).astype(np.uint8)
                 write_png(a.out / f"{cam.name}_{k:03d}.png", gray)
             records.append({"rvec": rvec_from_rotation(r).tolist(), "tvec": t.tolist()})
