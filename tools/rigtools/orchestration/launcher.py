@@ -56,6 +56,9 @@ def add_arguments(parser, scenario: bool = True) -> None:
     parser.add_argument("--model", help="KSOM model file (default: trained on demand, cached by config hash)")
     parser.add_argument("--feed-forward", action="store_true",
                         help="7-DOF: feed the target's image velocity forward (θ̇ = ΣhA(u̇_t + Kp e))")
+    parser.add_argument("--learn", metavar="FILE",
+                        help="ksom: refine the map on-line while servoing and write the refined model to FILE "
+                             "(a new file; `--model FILE` servos with it later)")
     parser.add_argument("--runs-dir", default=str(REPO_ROOT / "runs"), help="where run folders go")
     parser.add_argument("--lcm-url", help="LCM URL for every process")
     parser.add_argument("--sim-can-loss", type=float, default=0.0, metavar="FRACTION",
@@ -203,6 +206,18 @@ class Rig:
             self.procs[name].stop()
 
 
+def flush_pending_writes() -> None:
+    """Write back the page cache before anything real-time starts. On this VM
+    class a writeback of a build's or a pip install's dirty pages stalls
+    loopback UDP between FIFO threads by 16 ms at p99 and up to 100 ms
+    (bench/probe_loopback_latency.py) — the bridge's and the emulated modules'
+    path. Left to the kernel, it lands in the first minute of the run."""
+    t0 = time.monotonic()
+    os.sync()
+    if (took := time.monotonic() - t0) > 1.0:
+        say(f"wrote back the disk's pending writes first ({took:.1f} s)")
+
+
 def say(text: str) -> None:
     print(f"rig: {text}", flush=True)
 
@@ -243,6 +258,7 @@ def _launch_locked(args, with_scenario: bool, rig_cfg, lock: MachineLock) -> int
     lock.note_run_dir(run_dir)
     say(f"run folder {run_dir}")
     procs = process_table.process_specs(args, run_dir, model)
+    flush_pending_writes()
     fifo, why = realtime_available()
     if fifo:
         realtime.raise_self("rig")     # the scenario: TARGET on time, no feature missed

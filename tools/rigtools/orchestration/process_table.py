@@ -46,6 +46,7 @@ class Settings:
     model: Path | str | None = None
     lcm_url: str | None = None
     feed_forward: bool = False
+    learn: Path | str | None = None         # ksom: refine the map on-line into this new model file
     sim_can_loss: float = 0.0
     host: str | None = None
 
@@ -53,7 +54,7 @@ class Settings:
     def of(cls, args, run_dir: Path, model: Path | None, host: str | None = None) -> "Settings":
         return cls(rig=args.rig, law=getattr(args, "law", None), run_dir=Path(run_dir), model=model,
                    lcm_url=getattr(args, "lcm_url", None), feed_forward=bool(getattr(args, "feed_forward", False)),
-                   sim_can_loss=float(getattr(args, "sim_can_loss", 0) or 0), host=host)
+                   learn=getattr(args, "learn", None), sim_can_loss=float(getattr(args, "sim_can_loss", 0) or 0), host=host)
 
     @property
     def url(self) -> list[str]:
@@ -126,6 +127,8 @@ def _controller_argv(s: Settings) -> list[str]:
         argv += ["--model", str(s.model)]
     if s.feed_forward:
         argv.append("--feed-forward")
+    if s.learn:
+        argv += ["--learn", str(Path(s.learn).resolve())]
     return argv
 
 
