@@ -5,6 +5,9 @@ import os
 import signal
 import subprocess
 import time
+from pathlib import Path
+
+import pytest
 
 from rigcommon.config import REPO_ROOT
 
@@ -21,17 +24,51 @@ def start_up(tmp_path):
         lines.append(line)
         if "all processes running" in line or proc.poll() is not None:
             break
-    assert "all processes running" in lines[-1], "".join(lines) + proc.stderr.read()
+    if "all processes running" not in lines[-1]:
+        stop(proc)
+        raise AssertionError("".join(lines) + proc.stderr.read())
     return proc
 
 
 def children(pid):
-    out = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(pid)], capture_output=True, text=True).stdout
-    return {int(line.split()[0]): line for line in out.splitlines() if line.strip()}
+    """pid -> command line of pid's children, from /proc (ps cuts its output at 80
+    columns when it is not on a terminal: a clone at a long path loses the program names)."""
+    out = {}
+    for child in Path(f"/proc/{pid}/task/{pid}/children").read_text().split():
+        try:
+            out[int(child)] = Path(f"/proc/{child}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except FileNotFoundError:
+            pass
+    return out
 
 
-def test_killing_a_process_stops_the_rest_and_names_it(tmp_path):
-    proc = start_up(tmp_path)
+def stop(proc):
+    """End a `rig up` whatever the test found: a rig left running holds the machine lock
+    (and the CPUs) and every later test would fail on it."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+
+
+@pytest.fixture
+def rig_up():
+    """start_up, and whatever the test does, stop what it started."""
+    started = []
+
+    def start(runs_dir):
+        started.append(start_up(runs_dir))
+        return started[-1]
+    yield start
+    for proc in started:
+        stop(proc)
+
+
+def test_killing_a_process_stops_the_rest_and_names_it(tmp_path, rig_up):
+    proc = rig_up(tmp_path)
     kids = children(proc.pid)
     victim = next(pid for pid, args in kids.items() if "vision_proc" in args)
     os.kill(victim, signal.SIGKILL)
@@ -43,8 +80,8 @@ def test_killing_a_process_stops_the_rest_and_names_it(tmp_path):
     assert (tmp_path / "latest" / "vision_proc.log").exists()
 
 
-def test_sigint_stops_everything_cleanly(tmp_path):
-    proc = start_up(tmp_path)
+def test_sigint_stops_everything_cleanly(tmp_path, rig_up):
+    proc = rig_up(tmp_path)
     kids = children(proc.pid)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
@@ -55,30 +92,29 @@ def test_sigint_stops_everything_cleanly(tmp_path):
     assert '"lost"' in meta                 # the logger flushed and summarised
 
 
-def test_scenario_runs_against_a_rig_that_is_up(tmp_path):
-    proc = start_up(tmp_path)
+def while_up(runs_dir, argv, timeout):
+    """Run argv while a rig is up (`rig up`); returns its result and the rig's pid."""
+    proc = start_up(runs_dir)
     try:
-        out = subprocess.run([RIG, "scenario", "--rig", "powercube7", "--law", "ibvs-global", "--task", "positioning",
-                              "--json", str(tmp_path / "results.json")], capture_output=True, text=True, timeout=300)
+        return subprocess.run(argv, capture_output=True, text=True, timeout=timeout), proc.pid
     finally:
-        proc.send_signal(signal.SIGINT)
-        proc.communicate(timeout=60)
+        stop(proc)
+
+
+def test_scenario_runs_against_a_rig_that_is_up(tmp_path):
+    out, _ = while_up(tmp_path, [RIG, "scenario", "--rig", "powercube7", "--law", "ibvs-global", "--task", "positioning",
+                                 "--json", str(tmp_path / "results.json")], timeout=300)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     (r,) = json.loads((tmp_path / "results.json").read_text())
     assert r["task"] == "positioning" and r["law"] == "ibvs-global" and r["final_error_px"] <= 0.5, r
 
 
-
 def test_a_second_rig_on_the_machine_is_refused_while_the_first_runs(tmp_path):
-    proc = start_up(tmp_path / "first")
-    try:
-        second = subprocess.run([RIG, "run", "--rig", "powercube7", "--law", "ibvs-global", "--task", "positioning",
-                                 "--runs-dir", str(tmp_path / "second")], capture_output=True, text=True, timeout=120)
-    finally:
-        proc.send_signal(signal.SIGINT)
-        proc.communicate(timeout=60)
+    second, first_pid = while_up(tmp_path / "first", [RIG, "run", "--rig", "powercube7", "--law", "ibvs-global",
+                                                      "--task", "positioning", "--runs-dir", str(tmp_path / "second")],
+                                 timeout=120)
     assert second.returncode == 2, second.stdout[-2000:] + second.stderr[-2000:]
-    assert f"another rig is running on this machine (pid {proc.pid}, run folder" in second.stderr, second.stderr
+    assert f"another rig is running on this machine (pid {first_pid}, run folder" in second.stderr, second.stderr
     assert not (tmp_path / "second").exists()          # refused before anything was started or written
 
 

@@ -92,8 +92,9 @@ def test_after_start_up_names_must_have_a_priority(tmp_path, monkeypatch):
 @pytest.mark.skipif(os.getuid() != 0 or shutil.which("setpriv") is None, reason="needs root to drop to nobody")
 def test_without_the_privilege_it_says_why():
     code = "from rigcommon import realtime; ok, why = realtime.available(); print(ok, '|', why)"
-    out = run_py(code, ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups",
-                        "--inh-caps=-all", "--bounding-set=-sys_nice"])
+    # Root without CAP_SYS_NICE and with RLIMIT_RTPRIO 0: no SCHED_FIFO. (Not another uid: a
+    # clone under `mktemp -d` (mode 0700) is unreadable to it, and the test would fail on imports.)
+    out = run_py(code, ["setpriv", "--inh-caps=-all", "--bounding-set=-sys_nice", "prlimit", "--rtprio=0"])
     ok, why = out.split("|")
     assert ok.strip() == "False" and "SCHED_FIFO" in why
 
