@@ -58,3 +58,37 @@ def test_replay_of_a_compressed_log_matches(log, tmp_path):
     assert out.returncode == 0 and "outputs match the log" in out.stdout, out.stdout + out.stderr
     out = replay("--process", "controller", "--model", ensure_model("powercube7"), packed)
     assert out.returncode == 0 and "outputs match the log" in out.stdout, out.stdout + out.stderr
+
+
+CONTROLLER = str(REPO_ROOT / "build" / "controller_cpp" / "controller")
+
+
+def test_the_controller_refines_its_map_from_a_recorded_run_into_a_new_model(log, tmp_path):
+    """controller --learn (issue 14): the recorded tip features and joints of the
+    fixture refine the map; the refined model is written to a new file that a
+    later controller loads with --model. The input model is never overwritten."""
+    model = ensure_model("powercube7")
+    refined = tmp_path / "refined.ksom"
+    before = model.read_bytes()
+    out = subprocess.run([CONTROLLER, "--rig", "powercube7", "--law", "ksom", "--model", str(model),
+                          "--learn", str(refined), "--lcm-url", f"file://{log}?speed=0",
+                          "--publish-url", f"file://{tmp_path / 'out.lcmlog'}?mode=w"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    line = next(x for x in out.stderr.splitlines() if "refinements" in x)
+    assert int(line.split("controller: ")[1].split()[0]) > 0, line
+    assert model.read_bytes() == before
+    check = subprocess.run([CONTROLLER, "--rig", "powercube7", "--law", "ksom", "--model", str(refined), "--check"],
+                           capture_output=True, text=True, timeout=60)
+    assert check.returncode == 0 and "is fine" in check.stdout, check.stdout + check.stderr
+    assert refined.read_bytes() != before
+
+
+def test_learning_into_the_input_model_or_without_a_map_is_refused(tmp_path):
+    model = ensure_model("powercube7")
+    same = subprocess.run([CONTROLLER, "--rig", "powercube7", "--law", "ksom", "--model", str(model),
+                           "--learn", str(model), "--check"], capture_output=True, text=True, timeout=60)
+    assert same.returncode == 2 and "is the --model file" in same.stderr, same.stderr
+    other = subprocess.run([CONTROLLER, "--rig", "powercube7", "--law", "ibvs-global",
+                            "--learn", str(tmp_path / "x.ksom"), "--check"], capture_output=True, text=True, timeout=60)
+    assert other.returncode == 2 and "needs law ksom" in other.stderr, other.stderr

@@ -11,7 +11,8 @@
 // error (norm over the four stereo coordinates, no noise) over the last 1 s of
 // 30 s; joint-3 travel over the task.
 //
-// usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--sweep] [--diagnose DIR] [--quiet] [--verbose]
+// usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--laws TEXT] [--sweep] [--diagnose DIR] [--quiet] [--verbose]
+//   --laws TEXT   only the laws whose name contains TEXT (and the model reference)
 //   --verbose     one line per law, map, seed and task on stderr (with the approach's final error)
 //   --sweep       also the ablations of the continuous map and the null-space pull
 //   --diagnose D  write the diagnosis curves of the paper's line and ellipse
@@ -25,6 +26,8 @@
 #include <string>
 
 #include "controller/analysis.hpp"
+#include "controller/arm_laws.hpp"
+#include "controller/joint_history.hpp"
 #include "controller/cli.hpp"
 #include "controller/laws.hpp"
 #include "controller/prng.hpp"
@@ -47,6 +50,7 @@ struct Law {
   bool model = false;      // ibvs-global: the exact model Jacobian (reference only)
   bool feed_forward = true;
   KsomServoOptions options;
+  bool learn = false;      // on-line refinement (controller --learn), over the approach and the task
 };
 
 struct Score {
@@ -104,16 +108,35 @@ struct Runner {
   const rig::Rig& rig;
   const StereoForwardMap& fwd;
   double kp;
+  double servo_sigma;
+  KsomLearning learning;
 
   // The approach from home, then the task; returns the task's run.
   ServoRun run(const KsomModel& m, const KsomServoMap& map, const Law& law, const Task& task,
                std::uint64_t noise_seed, double* approach_px = nullptr) const {
     int winner = -1;
     Vec4 integral = Vec4::Zero();
+    // Learning: the controller's own law object, fed the joints at each image's time.
+    std::unique_ptr<KsomLaw> learner;
+    if (law.learn) {
+      KsomLearning on = learning;
+      on.on = true;
+      learner = std::make_unique<KsomLaw>(std::make_unique<KsomModel>(m), servo_sigma, law.options, kp, on);
+    }
+    JointHistory history;
+    std::int64_t now_us = 0;
     auto velocity = [&](bool ff) {
       return [&, ff](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) -> Vec6 {
         const Vec4 udot = ff ? ud : Vec4::Zero();
         if (law.model) return ibvs_global_law(fwd, q, ut - uc, udot, kp, m.w_inv_sqrt());
+        if (learner) {
+          history.add(now_us, q);                  // q at this step's time, as run_servo records it
+          const std::int64_t image_us = now_us - static_cast<std::int64_t>(kDelay * 1e6);
+          const std::optional<Vec6> q_image = history.at(image_us);
+          const Vec6 qdot = learner->step({now_us, uc, ut, udot, &q, image_us, q_image ? &*q_image : nullptr}).qdot;
+          now_us += static_cast<std::int64_t>(kDt * 1e6);
+          return qdot;
+        }
         const KsomLawOutput o = ksom_law(map, law.options, uc, ut, udot, kp, winner, &q, &integral, kDt);
         winner = o.winner;
         return o.qdot;
@@ -159,7 +182,7 @@ std::string fmt(double v, bool px) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir;
+  std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir, laws_opt;
   bool sweep = false, quiet = false, verbose = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -167,8 +190,10 @@ int main(int argc, char** argv) {
     else if (a == "--quiet") quiet = true;
     else if (a == "--verbose") verbose = true;
     else if (!take_option(argc, argv, i, "--seeds", &seeds_opt) && !take_option(argc, argv, i, "--patterns", &patterns_opt) &&
-             !take_option(argc, argv, i, "--kp", &kp_opt) && !take_option(argc, argv, i, "--diagnose", &diagnose_dir)) {
-      std::fprintf(stderr, "usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--sweep] [--diagnose DIR] [--quiet] [--verbose]\n");
+             !take_option(argc, argv, i, "--kp", &kp_opt) && !take_option(argc, argv, i, "--diagnose", &diagnose_dir) &&
+             !take_option(argc, argv, i, "--laws", &laws_opt)) {
+      std::fprintf(stderr, "usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--laws TEXT] [--sweep] [--diagnose DIR] "
+                           "[--quiet] [--verbose]\n");
       return 2;
     }
   }
@@ -178,7 +203,8 @@ int main(int argc, char** argv) {
   const int seeds = int(parse_integer(seeds_opt, "--seeds"));
   const double kp = kp_opt.empty() ? settings.kp : parse_numbers(kp_opt, "--kp").at(0);
   const std::vector<Task> tasks = make_tasks(rig);
-  const Runner runner{rig, fwd, kp};
+  const Runner runner{rig, fwd, kp, settings.servo_sigma,
+                      KsomLearning{false, settings.refine, settings.learn_max_span_s}};
 
   // The laws. Continuous map and pull settings: DESIGN.md §5's prototype, then the sweep.
   KsomServoOptions cont;
@@ -191,6 +217,12 @@ int main(int argc, char** argv) {
   cont_pull_plain.null_corrections = 0;
   lat_pull.null_corrections = 0;
   const KsomServoOptions configured = settings.servo;
+  // The remedies of the issue-14 study together (continuous k-nearest map, pull K_n 3 with the config's
+  // leak corrections, integral 1 s^-2): what `make run` uses when config turns them on.
+  KsomServoOptions remedies = settings.servo;
+  remedies.continuous = true;
+  remedies.null_gain = 3;
+  remedies.integral_gain = 1;
   std::vector<Law> laws = {
       {"paper (P, winner's ΣhA)", false, false, {}},
       {"paper + ff", false, true, {}},
@@ -199,6 +231,9 @@ int main(int argc, char** argv) {
       {"continuous + pull (plain blend) + ff", false, true, cont_pull_plain},
       {"continuous + pull + ff", false, true, cont_pull},
       {"configured (controller.yaml ksom.servo) + ff", false, true, configured},
+      {"remedies (continuous, pull 3, integral 1) + ff", false, true, remedies},
+      {"paper + ff + learn (ksom.learn)", false, true, {}, true},
+      {"remedies + ff + learn (ksom.learn)", false, true, remedies, true},
       {"ibvs-global-ff (model, reference)", true, true, {}},
   };
   if (sweep) {  // one change at a time from the configured law
@@ -216,6 +251,11 @@ int main(int argc, char** argv) {
     for (double ki : {0.3, 3.0}) add("K_i = " + fmt(ki, false), [ki](KsomServoOptions& o) { o.integral_gain = ki; });
     add("integral without leak", [](KsomServoOptions& o) { o.integral_leak_s = 0; });
   }
+
+  if (!laws_opt.empty())
+    laws.erase(std::remove_if(laws.begin(), laws.end(),
+                              [&](const Law& l) { return !l.model && l.name.find(laws_opt) == std::string::npos; }),
+               laws.end());
 
   // Train the maps once (each seed, both W).
   struct Trained {

@@ -159,6 +159,7 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_
                                 std::to_string(model.refined_servo_sigma) + ", the controller is set to " +
                                 std::to_string(servo_sigma));
   blended_.resize(n);
+  coarse_.resize(n);
   null_.resize(n);
   offset_.resize(n);
   pinv_.resize(n);
@@ -166,7 +167,9 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_
   by_distance_.resize(n);
   std::vector<double> spacings;
   for (int idx = 0; idx < n; ++idx) {
-    blended_[idx] = refined ? model.servo_refined[idx] : Mat64(w_inv_sqrt_.asDiagonal() * blended_a(model, idx, servo_sigma));
+    coarse_[idx] = w_inv_sqrt_.asDiagonal() * blended_a(model, idx, servo_sigma);
+    blended_[idx] = refined ? model.servo_refined[idx] : coarse_[idx];
+    offset_[idx] = model.theta[idx] - coarse_[idx] * model.w[idx];
     derive(idx);
     const auto c = model.lattice.coords(idx);
     for (int axis = 0; axis < 3; ++axis)
@@ -190,6 +193,7 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_
     spacing_ = std::max(1e-9, spacings[spacings.size() / 2]);
   }
   scratch_.reserve(n);
+  refined_ = refined;
 }
 
 void KsomServoMap::derive(int idx) {
@@ -206,7 +210,6 @@ void KsomServoMap::derive(int idx) {
     if (svd.singularValues()[r] > 1e-12 * svd.singularValues()[0])
       g += svd.matrixV().col(r) * svd.matrixU().col(r).transpose() / svd.singularValues()[r];
   pinv_[idx] = g * w_sqrt_.asDiagonal();
-  offset_[idx] = model_.theta[idx] - blended_[idx] * model_.w[idx];
 }
 
 KsomModel KsomServoMap::refined_model() const {
@@ -256,7 +259,7 @@ void KsomServoMap::winner_only(const Vec4& u, KsomBlend& out) const {
   out.A = blended_[out.winner];
   out.N = null_[out.winner];
   out.G = pinv_[out.winner];
-  out.theta_map = offset_[out.winner] + out.A * u;
+  out.theta_map = offset_[out.winner] + coarse_[out.winner] * u;
   out.nodes = 1;
 }
 
@@ -299,6 +302,7 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
   out.A.setZero();
   out.G.setZero();
   Vec6 offset = Vec6::Zero();
+  Mat64 coarse = Mat64::Zero();
   out.nodes = kernel_count_;
   for (int i = 0; i < kernel_count_; ++i) {
     const double h = kernel_h_[i];
@@ -307,13 +311,14 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
     if (need_null) {
       out.G.noalias() += h * pinv_[j];
       offset.noalias() += h * offset_[j];
+      if (refined_) coarse.noalias() += h * coarse_[j];
     }
   }
   const double inv = 1 / s;
   out.A *= inv;
   if (need_null) {
     out.G *= inv;
-    out.theta_map.noalias() = inv * offset + out.A * u;
+    out.theta_map.noalias() = inv * offset + (refined_ ? Mat64(inv * coarse) : out.A) * u;
     // N = I − Ā Ḡ: at a node exactly the node's projector (Ā_γ G_γ = I − N_γ);
     // formed only for diagnostics — the law applies it to a vector (null_step).
     if (with_null) out.N = Mat66::Identity() - out.A * out.G;
@@ -380,6 +385,7 @@ RefineOutcome KsomServoMap::refine(const Vec4& u, int start, const KsomServoOpti
     blended_[nodes[i]] = updated[i];
     derive(nodes[i]);
   }
+  refined_ = true;
   return RefineOutcome::accepted;
 }
 

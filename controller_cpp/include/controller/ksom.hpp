@@ -220,6 +220,7 @@ class KsomServoMap {
   RefineOutcome refine(const Vec4& u, int start, const KsomServoOptions& options, const Vec4& du,
                        const Vec6& dtheta, const KsomRefineSettings& settings);
   // The model with this map's (refined) Ā_γ in servo_refined: save it with save_model.
+  // (Refinement leaves the coarse move θ_map to the trained map.)
   KsomModel refined_model() const;
   // Median distance between the centres of lattice neighbours, px.
   double node_spacing() const { return spacing_; }
@@ -229,7 +230,7 @@ class KsomServoMap {
 
  private:
   void winner_only(const Vec4& u, KsomBlend& out) const;   // the blend of the winner alone
-  // Ḡ_γ, N_γ and the coarse-move offset of a node from its Ā_γ.
+  // Ḡ_γ and N_γ of a node from its Ā_γ.
   void derive(int node);
   // The blend's nodes and kernel weights h at u (winner alone: h = 1); returns Σh (0: use the winner).
   double kernel(const Vec4& u, int start, const KsomServoOptions& options, int& winner) const;
@@ -238,6 +239,10 @@ class KsomServoMap {
   int null_rank_;
   Vec6 w_inv_sqrt_, w_sqrt_;
   std::vector<Mat64> blended_;
+  // The trained Ā_γ: the coarse move θ_map(u) = θ_γ + coarse_γ (u − w_γ) stays the trained
+  // map's (Eq. 28) when refinement changes blended_ (to the arm's actual configurations).
+  std::vector<Mat64> coarse_;
+  bool refined_ = false;
   std::vector<Mat66> null_;
   std::vector<Vec6> offset_;
   std::vector<Eigen::Matrix<double, 4, 6>> pinv_;
