@@ -5,7 +5,7 @@
 
 The child ends by itself after `seconds` (so nothing outlives a crashed
 benchmark) and is ended by PID when the block exits. Run directly,
-`python bench/busy_core.py SECONDS` is the same loop in the foreground.
+`python bench/busy_core.py SECONDS` is the same loop in that process itself.
 """
 from __future__ import annotations
 
@@ -32,4 +32,7 @@ def busy_core(seconds: float = 900.0):
 
 
 if __name__ == "__main__":
-    subprocess.run([sys.executable, "-c", LOOP, sys.argv[1] if len(sys.argv) > 1 else "60"])
+    # The loop in this process itself: killing it by PID ends the load (a child
+    # would outlive its parent, and a "busy" run would leave the machine busy).
+    sys.argv[1:] = [sys.argv[1] if len(sys.argv) > 1 else "60"]
+    exec(LOOP)

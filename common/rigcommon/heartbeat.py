@@ -1,6 +1,7 @@
 """PROCESS_STATUS heartbeats, the same for every Python process."""
 from __future__ import annotations
 
+import gc
 import os
 import time
 
@@ -22,6 +23,7 @@ class Heartbeat:
         self._seq = 0
         self._last = 0.0
         self._channel = channel("process_status")
+        self._gc = GcPauses()
 
     def count(self, name: str, n: int = 1) -> None:
         self.counters[name] = self.counters.get(name, 0) + n
@@ -42,6 +44,7 @@ class Heartbeat:
         self._seq += 1
         msg.name, msg.pid, msg.state, msg.message = self.name, os.getpid(), self.state, self.message
         msg.rx, msg.tx, msg.dropped, msg.errors = self.rx, self.tx, self.dropped, self.errors
+        self.counters["gc_collections"], self.metrics["gc_pause_max_ms"] = self._gc.count, self._gc.max_ms
         msg.n_counters = len(self.counters)
         msg.counter_name = list(self.counters)
         msg.counter_value = [int(v) for v in self.counters.values()]
@@ -49,3 +52,22 @@ class Heartbeat:
         msg.metric_name = list(self.metrics)
         msg.metric_value = [float(v) for v in self.metrics.values()]
         self.lc.publish(self._channel, msg.encode())
+
+
+class GcPauses:
+    """Python's garbage collector stops every thread of the process while it runs
+    (it holds the GIL), the real-time ones included: its collections and the
+    longest pause, for PROCESS_STATUS (`gc_collections`, `gc_pause_max_ms`)."""
+
+    def __init__(self):
+        self.count = 0
+        self.max_ms = 0.0
+        self._start = 0.0
+        gc.callbacks.append(self._on_gc)
+
+    def _on_gc(self, phase: str, _info: dict) -> None:
+        if phase == "start":
+            self._start = time.perf_counter()
+        else:
+            self.count += 1
+            self.max_ms = max(self.max_ms, 1e3 * (time.perf_counter() - self._start))

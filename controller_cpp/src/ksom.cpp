@@ -345,8 +345,11 @@ RefineOutcome KsomServoMap::refine(const Vec4& u, int start, const KsomServoOpti
   if (null_rank_ < 1) throw std::invalid_argument("ksom refinement needs null_rank >= 1 (the task projector)");
   const double du2 = du.squaredNorm();
   if (du2 < r.min_du_px * r.min_du_px) return RefineOutcome::too_small;
+  // A secant longer than a node spacing, or taken where no node is near, is not this map's to learn.
+  if (du2 > spacing_ * spacing_) return RefineOutcome::outside;
   int winner = -1;
   const double s = kernel(u, start, o, winner);
+  if ((model_.w[winner] - u).squaredNorm() > spacing_ * spacing_) return RefineOutcome::outside;
   std::array<int, 64> nodes{};
   std::array<double, 64> share{};   // h_γ / s
   int count = 0;

@@ -186,11 +186,31 @@ TEST(KsomRefine, EachUpdateIsBounded) {
   const KsomServoOptions o = servo_options(false);
   const int node = 62;
   const Mat64 before = map.inverse_jacobian(node);
-  const Vec4 du = plant.P * Vec4(30, 10, -20, 5);
+  Vec4 du = plant.P * Vec4(30, 10, -20, 5);
+  du *= 0.5 * map.node_spacing() / du.norm();                // within one node spacing: learnt
   ASSERT_EQ(map.refine(m.w[node], node, o, du, 50 * plant.J_pinv * du, KsomRefineSettings{.max_change = 0.1}),
             RefineOutcome::accepted);
   EXPECT_LE((map.inverse_jacobian(node) - before).norm(), 0.1 * before.norm() * (1 + 1e-12));
   EXPECT_GT((map.inverse_jacobian(node) - before).norm(), 0.09 * before.norm());
+}
+
+// Pairs longer than a node spacing, or far from every node (the approach from
+// outside the map), are not learnt, and leave the map as it was.
+TEST(KsomRefine, LearnsOnlyInsideTheMap) {
+  const LinearPlant plant;
+  const KsomModel m = wrong_map(plant, skewed_gain());
+  KsomServoMap map(m, 0.5);
+  const KsomServoOptions o = servo_options(true);
+  const int node = 62;
+  const Mat64 before = map.inverse_jacobian(node);
+  const Vec4 along = (plant.P * Vec4(3, 1, -2, 1)).normalized();
+  const Vec4 long_du = 1.5 * map.node_spacing() * along;
+  EXPECT_EQ(map.refine(m.w[node], node, o, long_du, plant.J_pinv * long_du, KsomRefineSettings{}),
+            RefineOutcome::outside);
+  const Vec4 far = m.w[node] + 50 * map.node_spacing() * along;
+  const Vec4 du = 0.5 * map.node_spacing() * along;
+  EXPECT_EQ(map.refine(far, node, o, du, 2 * plant.J_pinv * du, KsomRefineSettings{}), RefineOutcome::outside);
+  EXPECT_EQ(map.inverse_jacobian(node), before);
 }
 
 // The refined model is written to a file of its own, loads with its refined

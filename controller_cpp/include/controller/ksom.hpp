@@ -153,7 +153,7 @@ struct KsomRefineSettings {
   double min_eigenvalue = 0.2;   // the 3 task eigenvalues of Ḡ_γ Ā_γ' keep real parts ≥ this
 };
 
-enum class RefineOutcome { accepted, too_small, not_positive };
+enum class RefineOutcome { accepted, too_small, outside, not_positive };
 
 // The map blended at one input: Ā (rad/px), Ḡ (its blended left inverse),
 // θ_map (the coarse move), plus the nodes used; N (projector onto the map's
@@ -211,7 +211,8 @@ class KsomServoMap {
   // cannot learn self-motion), r = Δθ_r − Ā Δu, and each node of the blend
   //   Ā_γ += η (h_γ/s) / Σ(h/s)² · r Δuᵀ / |Δu|²,
   // so that Ā(u) Δu moves η of the way to Δθ_r (η = 1 with one node: Broyden's
-  // update). Each node's change is bounded by max_change; the update is refused
+  // update). A pair longer than one node spacing, or at a u farther than that
+  // from every node (the approach from far outside the map), is not learnt. Each node's change is bounded by max_change; the update is refused
   // when any node's task eigenvalues (Ḡ_γ before × Ā_γ after: the node's own
   // estimate of LJ times its new inverse) would lose the positive real parts the
   // Lyapunov argument of seed 1 §6 needs. An accepted update recomputes the
