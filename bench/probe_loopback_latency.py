@@ -1,6 +1,7 @@
 """Loopback UDP round trips between two SCHED_FIFO threads (the bridge ⇄
 emulated-module path: FIFO 80 ⇄ 83) under the loads a lab laptop sees:
-nothing, one core busy (bench/busy_core.py), buffered writes (dd, 1.5 GB a
+nothing, one core busy (bench/busy_core.py), both cores busy (on this
+VM class the host then freezes the whole VM for ~100 ms at a time), buffered writes (dd, 1.5 GB a
 pass) with a `sync` after each, the same writes with O_DIRECT, and without
 the sync — what a build's object files or a pip install put on the disk.
 
@@ -67,8 +68,9 @@ def round_trips(seconds: float) -> list[float]:
 def load(kind: str, seconds: float, scratch: Path) -> subprocess.Popen | None:
     if kind == "idle":
         return None
-    if kind == "one core busy":
-        return subprocess.Popen([sys.executable, str(HERE / "busy_core.py"), str(seconds)], start_new_session=True)
+    if kind in ("one core busy", "two cores busy"):
+        loops = "; ".join([f"{sys.executable!r} {str(HERE / 'busy_core.py')!r} {seconds}"] * (1 if kind == "one core busy" else 2))
+        return subprocess.Popen(["bash", "-c", loops.replace("; ", " & ") + " & wait"], start_new_session=True)
     flags, after = {"buffered writes + sync": ("", "sync"), "O_DIRECT writes": ("oflag=direct", "true"),
                      "buffered writes, no sync": ("", "true")}[kind]
     return subprocess.Popen(["bash", "-c", WRITE_LOOP, "load", str(scratch / "load.bin"), str(int(seconds)), flags, after],
@@ -81,7 +83,8 @@ def main() -> int:
     a = ap.parse_args()
     print("| load | round trips | p50 ms | p99 ms | p99.9 ms | max ms |\n|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory(dir=Path.home()) as scratch:
-        for kind in ("idle", "one core busy", "buffered writes + sync", "O_DIRECT writes", "buffered writes, no sync"):
+        for kind in ("idle", "one core busy", "two cores busy", "buffered writes + sync", "O_DIRECT writes",
+                     "buffered writes, no sync"):
             child = load(kind, a.seconds + 2, Path(scratch))
             try:
                 time.sleep(1.0 if child else 0)

@@ -3,6 +3,8 @@ does (the process table, tools/rigtools/orchestration/process_table.py), and
 a small LCM client."""
 from __future__ import annotations
 
+import signal
+import subprocess
 import time
 from contextlib import contextmanager
 
@@ -16,6 +18,18 @@ from rigtools.orchestration.process_table import process_specs
 from rigtools.orchestration.procs import ManagedProcess
 
 READY_TIMEOUT_S = 60
+
+
+def interrupt(proc, timeout: float = 60) -> None:
+    """End a process the test started as Ctrl-C would, then by SIGKILL if it does not stop
+    in `timeout` s: whatever the test found, nothing it started keeps running."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
 
 
 def spin(lc, seconds, until=None, step_ms=10) -> bool:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from rig_processes import interrupt
 from rigcommon.config import REPO_ROOT
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
@@ -25,7 +26,7 @@ def start_up(tmp_path):
         if "all processes running" in line or proc.poll() is not None:
             break
     if "all processes running" not in lines[-1]:
-        stop(proc)
+        interrupt(proc)
         raise AssertionError("".join(lines) + proc.stderr.read())
     return proc
 
@@ -40,31 +41,6 @@ def children(pid):
         except FileNotFoundError:
             pass
     return out
-
-
-def stop(proc):
-    """End a `rig up` whatever the test found: a rig left running holds the machine lock
-    (and the CPUs) and every later test would fail on it."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.communicate(timeout=60)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.communicate()
-
-
-@pytest.fixture
-def rig_up():
-    """start_up, and whatever the test does, stop what it started."""
-    started = []
-
-    def start(runs_dir):
-        started.append(start_up(runs_dir))
-        return started[-1]
-    yield start
-    for proc in started:
-        stop(proc)
 
 
 def test_killing_a_process_stops_the_rest_and_names_it(tmp_path, rig_up):
@@ -98,7 +74,7 @@ def while_up(runs_dir, argv, timeout):
     try:
         return subprocess.run(argv, capture_output=True, text=True, timeout=timeout), proc.pid
     finally:
-        stop(proc)
+        interrupt(proc)
 
 
 def test_scenario_runs_against_a_rig_that_is_up(tmp_path):

@@ -13,6 +13,7 @@ import numpy as np
 import rig
 from rigcommon import realtime
 from rigcommon.config import REPO_ROOT, load_rig
+from rig_processes import interrupt
 from rigtools.messages import read_log
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
@@ -65,12 +66,7 @@ class RigRun:
     def abort(self) -> None:
         """Stop the run and the recorder (a failed wait must not leave either running)."""
         for p in (self.proc, self.recorder):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-                try:
-                    p.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    p.kill()
+            interrupt(p, timeout=30)
 
     def pid_of(self, name: str) -> int:
         launch = self.run_dir / "rig.json"
