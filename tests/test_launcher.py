@@ -26,8 +26,9 @@ def start_up(tmp_path):
         if "all processes running" in line or proc.poll() is not None:
             break
     if "all processes running" not in lines[-1]:
+        err = proc.stderr.read() if proc.poll() is not None else "(still starting after 120 s)"
         interrupt(proc)
-        raise AssertionError("".join(lines) + proc.stderr.read())
+        raise AssertionError("".join(lines) + err)
     return proc
 
 
@@ -41,6 +42,19 @@ def children(pid):
         except FileNotFoundError:
             pass
     return out
+
+
+@pytest.fixture
+def rig_up():
+    """start_up, and whatever the test does, end what it started."""
+    started = []
+
+    def start(runs_dir):
+        started.append(start_up(runs_dir))
+        return started[-1]
+    yield start
+    for proc in started:
+        interrupt(proc)
 
 
 def test_killing_a_process_stops_the_rest_and_names_it(tmp_path, rig_up):

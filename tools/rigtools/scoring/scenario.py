@@ -26,7 +26,11 @@ POSITIONING_DWELL_S = 2.0
 # Only what the figures need: a Python subscriber to the 1 kHz status and
 # command streams of vertical2 falls behind and loses features too.
 WATCHED = ("features", "truth")
-CHECK_PERIOD_S = 0.05
+# How often the launcher's check (a dead process, a signal, a bridge FAULT) runs
+# while a task is scored: a dead process is noticed within this and the arm must
+# be still within 100 ms of the death (tests/faults/test_crashes.py). 50 ms left
+# 107 ms to rest after a kill -9 of the logger (SIM_TRUTH comes at 30 Hz).
+CHECK_PERIOD_S = 0.02
 # After a window's end, wait at most this long for the features of images
 # taken before it (they arrive one tracker latency later, ≈ 10–25 ms).
 DRAIN_TIMEOUT_S = 0.25
