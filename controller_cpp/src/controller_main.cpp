@@ -297,8 +297,9 @@ int run(int argc, char** argv) {
   auto next_save = next_heartbeat + std::chrono::seconds(10);
   std::int64_t saved_refinements = 0;
   // The refined model, written atomically (save_model: a temporary file moved into place).
-  const auto save_refined = [&] {
-    if (learn_path.empty() || counters.refinements == saved_refinements) return;
+  // At exit it is written even unchanged, so that FILE always names the model this run servoed with.
+  const auto save_refined = [&](bool at_exit) {
+    if (learn_path.empty() || (!at_exit && counters.refinements == saved_refinements)) return;
     ModelMetadata meta = model_meta;
     meta.settings += "refined_online: {from: '" + model_path + "', refinements: " +
                      std::to_string(counters.refinements) + ", refused: " +
@@ -327,11 +328,11 @@ int run(int argc, char** argv) {
       next_heartbeat += std::chrono::seconds(1);
     }
     if (std::chrono::steady_clock::now() >= next_save) {
-      save_refined();
+      save_refined(false);
       next_save += std::chrono::seconds(10);
     }
   }
-  save_refined();
+  save_refined(true);
   if (!learn_path.empty())
     std::fprintf(stderr, "controller: %lld refinements (%lld refused) written to %s\n",
                  static_cast<long long>(counters.refinements), static_cast<long long>(counters.refinements_refused),
