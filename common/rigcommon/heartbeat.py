@@ -23,7 +23,7 @@ class Heartbeat:
         self._seq = 0
         self._last = 0.0
         self._channel = channel("process_status")
-        self._gc = GcPauses()
+        self._gc = GcPauses(lambda: self.state == rig.process_status_t.RUNNING)
 
     def count(self, name: str, n: int = 1) -> None:
         self.counters[name] = self.counters.get(name, 0) + n
@@ -57,17 +57,20 @@ class Heartbeat:
 class GcPauses:
     """Python's garbage collector stops every thread of the process while it runs
     (it holds the GIL), the real-time ones included: its collections and the
-    longest pause, for PROCESS_STATUS (`gc_collections`, `gc_pause_max_ms`)."""
+    longest pause, for PROCESS_STATUS (`gc_collections`, `gc_pause_max_ms`).
+    Only collections while `counting()` (the process RUNNING): the deliberate
+    full collection before `gc.freeze()` at the end of start-up stalls no cycle."""
 
-    def __init__(self):
+    def __init__(self, counting=lambda: True):
         self.count = 0
         self.max_ms = 0.0
         self._start = 0.0
+        self._counting = counting
         gc.callbacks.append(self._on_gc)
 
     def _on_gc(self, phase: str, _info: dict) -> None:
         if phase == "start":
             self._start = time.perf_counter()
-        else:
+        elif self._counting():
             self.count += 1
             self.max_ms = max(self.max_ms, 1e3 * (time.perf_counter() - self._start))
