@@ -29,7 +29,9 @@ import argparse
 import json
 import subprocess
 import sys
+import resource
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -43,11 +45,16 @@ from rigtools.messages import read_log
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
 
 
-def run_rig(runs: Path, *args: str) -> tuple[Path, list[dict]]:
+def run_rig(runs: Path, *args: str) -> tuple[Path, list[dict], float]:
+    """One `rig run`; also the CPU the whole rig used, in cores (CPU seconds of the launcher and every
+    process it started and reaped, over the run's wall time, start-up and training included)."""
+    before, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic()
     proc = subprocess.run([RIG, "run", "--runs-dir", str(runs), "--no-report", *args], capture_output=True, text=True)
+    after, wall = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic() - t0
     if proc.returncode != 0:
         raise SystemExit(f"rig run {' '.join(args)} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
-    return resolve_log(runs / "latest"), json.loads((runs / "latest" / "results.json").read_text())
+    cores = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / wall
+    return resolve_log(runs / "latest"), json.loads((runs / "latest" / "results.json").read_text()), cores
 
 
 def timing_figures(results: list[dict]) -> dict:
@@ -118,13 +125,14 @@ def measure(names, d: Path) -> dict:
     result = {}
     for name in names:
         if name == "powercube7":
-            log, results = run_rig(d / name, "--rig", name, "--law", "ksom", "--feed-forward",
-                                   "--task", "line")
+            log, results, cores = run_rig(d / name, "--rig", name, "--law", "ksom", "--feed-forward",
+                                          "--task", "line")
             figures = powercube7_figures(log)
         else:
-            log, results = run_rig(d / name, "--rig", name, "--law", "pd-rbf", "--task", "square-y",
-                                   "--duration", "8")
+            log, results, cores = run_rig(d / name, "--rig", name, "--law", "pd-rbf", "--task", "square-y",
+                                          "--duration", "8")
             figures = vertical2_figures(log)
+        figures["rig_cpu_cores"] = cores
         figures.update(timing_figures(results))
         for k, v in figures.items():
             print(f"  {name} {k}: {v:.3f}", flush=True)

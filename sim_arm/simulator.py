@@ -124,6 +124,7 @@ class Simulator:
         self.hold_forces = np.full(self.n, settings.hold_torque)
         self.k_t = np.array([j.torque_constant for j in rig.joints])
         self.i_max = np.array([j.max_current for j in rig.joints])
+        self._k_t, self._i_max = self.k_t.tolist(), self.i_max.tolist()
         self.cameras = CameraSet(rig, self.world, settings)
         self.pacer = Pacer(time_step=settings.time_step, max_lag=settings.max_lag)
         self.next_render = [0.0] * len(rig.cameras)
@@ -169,9 +170,10 @@ class Simulator:
             world.step()
             self.pacer.stepped()
             q, qd, applied = world.joint_state_and_torque()
+            # plain floats: np.clip on a scalar costs ~5 µs, 7 joints × 1 kHz (5 % of a core)
             current = [d.current if d.kind == "current"
-                       else float(np.clip(tau / k, -imax, imax)) if d.kind == "velocity" else 0.0
-                       for d, tau, k, imax in zip(drives, applied, self.k_t, self.i_max)]
+                       else min(imax, max(-imax, tau / k)) if d.kind == "velocity" else 0.0
+                       for d, tau, k, imax in zip(drives, applied.tolist(), self._k_t, self._i_max)]
             now = self.pacer.wall_of(self.pacer.sim_time)
             with self.lock:
                 for m, qi, vi, ci in zip(self.modules, q, qd, current):
