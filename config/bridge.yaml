@@ -2,8 +2,8 @@
 # Times in seconds. Read with rigcommon.config.process_config("bridge", rig).
 powercube7:
   cycle_hz: 100               # control cycle = ARM_STATUS rate
-  ack_wait_fraction: 0.8      # acks and poll replies awaited until 8 ms into the cycle (~4.5 ms of frames
-                              # on the 1 Mbit/s bus: 7 motions, 7 acks, 14 polls and replies, a refresh)
+  ack_wait_fraction: 0.8      # acks and poll replies awaited until 8 ms into the cycle (~3.5 ms of frames
+                              # on the 1 Mbit/s bus: 7 motions, 7 acks, 7 polls and replies, a refresh)
   module_timeout_s: 0.1       # no reply from a module for this long -> FAULT (the emulator on a
                               # loaded 2-core machine can be descheduled for 60+ ms)
   command_timeout_s: 0.1      # bridge watchdog: no valid command -> zero velocity/current
@@ -15,8 +15,11 @@ powercube7:
   limit_braking_gain: 5.0     # A per rad/s, current mode, moving outwards inside the margin
   limit_deceleration_fraction: 0.5  # plan limit stops at this part of max_acceleration
   velocity_window_s: 0.02     # velocity from the acks' positions over this window (unused while polled)
-  poll: [velocity, current]   # parameters polled round-robin (0x41, 0x4D)
-  polls_per_cycle: 14         # 7 modules x 2 parameters: every value every cycle
+  # Parameters polled round-robin (0x41 velocity, 0x4D current). The velocity comes from the motion
+  # acks' positions: polling it too was 7 more requests and replies a cycle, ~1400 frames/s that
+  # the emulator and the bridge each receive and decode (a third of the rig's CAN traffic).
+  poll: [current]
+  polls_per_cycle: 7          # 7 modules x 1 parameter: every value every cycle
   state_poll_period_s: 0.1    # full state word (0x27) of every module this often (one module at a time)
   module_watchdog_s: 0.08     # the modules' watchdog timeout (emulated: config/sim.yaml watchdog_timeout);
                               # refreshed every cycle, so 7 cycles lost in a row before it trips

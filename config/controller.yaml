@@ -11,10 +11,12 @@ powercube7:
   # read per sample (Δθ = Kp ΣhA e every 0.1 s) it is 0.5 s⁻¹. The default
   # 3 s⁻¹ (0.33 s time constant) is stable at 30 Hz features with ~40 ms
   # delay (measured: positioning 0.047 px, settled in 2.4 s); 8 s⁻¹ diverged.
+  # The gain of the ibvs laws and of the paper-literal ksom law (--ksom-paper);
+  # the configured ksom law has its own (ksom.servo.kp).
   kp: 3.0
   kp_paper: 0.05
-  # Feed-forward of the target's image velocity: θ̇ = ΣhA (u̇_t + Kp e).
-  feed_forward: false
+  # Feed-forward of the target's image velocity: θ̇ = ΣhA (u̇_t + Kp e) (`--no-feed-forward`: off).
+  feed_forward: true
   feed_forward_smoothing: 0.3    # low-pass factor of the u̇_t estimate per feature message (1 = raw)
   # Features whose newest source image is older than this, relative to the
   # VISION_FEATURES utime, or that are invalid/unpaired: zero velocity.
@@ -31,27 +33,33 @@ powercube7:
     weights: [1, 1, 1, 1, 1, 1]  # W (joints 1-6); the weighted map of seed 1: [1, 1, 100, 1, 1, 1]
     servo_sigma: 0.5             # neighbourhood of the servo's Σ h A, lattice units
     # The ksom law (issue 14; controller_cpp/README.md, bench/RESULTS.md). All
-    # off (continuous: false, null_gain: 0) is the paper-literal law, also
-    # selected by `controller --ksom-paper`. Only the map, the features and the
-    # measured joints enter the law; no model Jacobian, no per-step pseudo-inverse.
+    # off (continuous: false, null_gain: 0, integral_gain: 0, delay_compensation:
+    # false) is the paper-literal law, also selected by `controller --ksom-paper`
+    # (`rig run --ksom-paper`). Only the map, the features and the measured
+    # joints enter the law; no model Jacobian, no per-step pseudo-inverse.
     servo:
-      # Ā(u) blended over the k nearest nodes by |u − w_γ| (false: winner's ΣhA). Off by default:
-      # with 10 % LCM loss on every link two of five positioning runs diverged (68, 81 px) with it,
-      # none of five without.
-      continuous: false
+      # s⁻¹, held by the delay compensation below: the line 1.3 mm in the rig against 2.0 mm at 3 s⁻¹.
+      kp: 6.0
+      # Ā(u) blended over the k nearest nodes by |u − w_γ| (false: winner's ΣhA).
+      continuous: true
       neighbours: 8              # k
       rho: 0.5                   # kernel width, × the median spacing of lattice-neighbour centres
       # K_n, s⁻¹: pull towards the coarse move θ_map(u) in the map's null space (0: off; needs ARM_STATUS).
-      # 3 tracks the line at ~2 mm in the rig (6 mm without), but with 10 % of ARM_STATUS lost
-      # on every link (tests/faults/test_link_loss.py) positioning ended at 0.13 px against
-      # 0.012 px without it: off by default until the pull survives a lossy bus.
-      null_gain: 0.0
+      # Line 1.3 mm in the rig with it, 2.0 mm without (kp 6, delay compensated, feed-forward).
+      null_gain: 3.0
       null_rank: 3               # rank of Ā_γ whose complement is the null space (LJ has rank 3)
       null_corrections: 2        # leak corrections of the blended projector (0: plain blend)
-      integral_gain: 0.0         # K_i, s⁻²: integral of the image error (0: off; 1 gave 0.15 px positioning
-                                 # under 5 ± 5 ms link delay against 0.03 px without) ...
+      integral_gain: 1.0         # K_i, s⁻²: integral of the image error (0: off) ...
       integral_leak_s: 10        # ... leaking with this time constant (0: no leak) ...
       integral_limit: 5          # ... and clamped to ± this, px·s
+      # Predict the ~40 ms old features to the time of the latest ARM_STATUS: the tip by Ḡ(θ − θ_image)
+      # (Ḡ, the map's own Ā⁺; θ_image from the ARM_STATUS history), the target by its fed-forward velocity.
+      delay_compensation: true
+      # Gates, px/s: the pull in proportion to min(1, |u̇_t + Kp e| / this), the integral to
+      # min(1, |u̇_t| / this) (0: always on; u̇_t is zero without feed-forward). Always on, they
+      # left positioning at 0.1-0.3 px after 10 s (a slow mode: the PI pole near -K_i/Kp and the
+      # pull's leak through the map's inexact null space); gated, 0.015 px.
+      motion_gate_px_s: 2.0
     # On-line refinement of the servo map while servoing (`controller --learn FILE`,
     # `rig run --learn FILE`; off otherwise): seed 1's Eq. (27) step with measured
     # pairs — Δu of the tip features between two images, Δθ of the joints at those

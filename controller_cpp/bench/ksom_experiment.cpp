@@ -51,6 +51,7 @@ struct Law {
   bool feed_forward = true;
   KsomServoOptions options;
   bool learn = false;      // on-line refinement (controller --learn), over the approach and the task
+  double kp = 0;           // > 0: this law's gain (else --kp / config)
 };
 
 struct Score {
@@ -116,28 +117,29 @@ struct Runner {
                std::uint64_t noise_seed, double* approach_px = nullptr) const {
     int winner = -1;
     Vec4 integral = Vec4::Zero();
+    const double gain = law.kp > 0 ? law.kp : kp;
     // Learning: the controller's own law object, fed the joints at each image's time.
     std::unique_ptr<KsomLaw> learner;
     if (law.learn) {
       KsomLearning on = learning;
       on.on = true;
-      learner = std::make_unique<KsomLaw>(std::make_unique<KsomModel>(m), servo_sigma, law.options, kp, on);
+      learner = std::make_unique<KsomLaw>(std::make_unique<KsomModel>(m), servo_sigma, law.options, gain, on);
     }
     JointHistory history;
     std::int64_t now_us = 0;
     auto velocity = [&](bool ff) {
       return [&, ff](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) -> Vec6 {
         const Vec4 udot = ff ? ud : Vec4::Zero();
-        if (law.model) return ibvs_global_law(fwd, q, ut - uc, udot, kp, m.w_inv_sqrt());
-        if (learner) {
-          history.add(now_us, q);                  // q at this step's time, as run_servo records it
-          const std::int64_t image_us = now_us - static_cast<std::int64_t>(kDelay * 1e6);
-          const std::optional<Vec6> q_image = history.at(image_us);
-          const Vec6 qdot = learner->step({now_us, uc, ut, udot, &q, image_us, q_image ? &*q_image : nullptr}).qdot;
-          now_us += static_cast<std::int64_t>(kDt * 1e6);
-          return qdot;
-        }
-        const KsomLawOutput o = ksom_law(map, law.options, uc, ut, udot, kp, winner, &q, &integral, kDt);
+        if (law.model) return ibvs_global_law(fwd, q, ut - uc, udot, gain, m.w_inv_sqrt());
+        history.add(now_us, q);                  // q at this step's time, as run_servo records it
+        const std::int64_t image_us = now_us - static_cast<std::int64_t>(kDelay * 1e6);
+        const std::optional<Vec6> q_image = history.at(image_us);
+        const Vec6* q_img = q_image ? &*q_image : nullptr;
+        const std::int64_t q_us = now_us;
+        now_us += static_cast<std::int64_t>(kDt * 1e6);
+        if (learner) return learner->step({q_us, uc, ut, udot, &q, q_us, image_us, q_img}).qdot;
+        const KsomLawOutput o =
+            ksom_law(map, law.options, uc, ut, udot, gain, winner, &q, &integral, kDt, q_img, kDelay);
         winner = o.winner;
         return o.qdot;
       };
@@ -223,6 +225,10 @@ int main(int argc, char** argv) {
   remedies.continuous = true;
   remedies.null_gain = 3;
   remedies.integral_gain = 1;
+  KsomServoOptions paper_delay;
+  paper_delay.delay_compensation = true;
+  KsomServoOptions remedies_delay = remedies;
+  remedies_delay.delay_compensation = true;
   std::vector<Law> laws = {
       {"paper (P, winner's ΣhA)", false, false, {}},
       {"paper + ff", false, true, {}},
@@ -230,10 +236,16 @@ int main(int argc, char** argv) {
       {"winner + pull + ff", false, true, lat_pull},
       {"continuous + pull (plain blend) + ff", false, true, cont_pull_plain},
       {"continuous + pull + ff", false, true, cont_pull},
-      {"configured (controller.yaml ksom.servo) + ff", false, true, configured},
+      {"configured (controller.yaml ksom.servo) + ff", false, true, configured, false, settings.ksom_kp},
       {"remedies (continuous, pull 3, integral 1) + ff", false, true, remedies},
       {"paper + ff + learn (ksom.learn)", false, true, {}, true},
       {"remedies + ff + learn (ksom.learn)", false, true, remedies, true},
+      {"paper + ff + delay", false, true, paper_delay},
+      {"paper + ff + delay, kp 6", false, true, paper_delay, false, 6},
+      {"remedies + ff + delay", false, true, remedies_delay},
+      {"remedies + ff + delay, kp 6", false, true, remedies_delay, false, 6},
+      {"remedies + ff + delay, kp 10", false, true, remedies_delay, false, 10},
+      {"remedies + ff, kp 6", false, true, remedies, false, 6},
       {"ibvs-global-ff (model, reference)", true, true, {}},
   };
   if (sweep) {  // one change at a time from the configured law

@@ -46,7 +46,8 @@ ArmStep KsomLaw::step(const ArmSample& x) {
   const double dt =
       previous_utime_ < 0 ? 0.0 : std::clamp((x.utime - previous_utime_) * 1e-6, 0.0, kMaxIntegralStepS);
   previous_utime_ = x.utime;
-  const KsomLawOutput o = ksom_law(map_, options_, x.u_c, x.u_t, x.udot_t, kp_, winner_, x.q, &integral_, dt);
+  const KsomLawOutput o = ksom_law(map_, options_, x.u_c, x.u_t, x.udot_t, kp_, winner_, x.q, &integral_, dt,
+                                   x.q_image, (x.q_utime - x.image_utime) * 1e-6);
   winner_ = o.winner;
   const auto c = model_->lattice.coords(o.winner);
   return {o.qdot, {std::int16_t(c[0]), std::int16_t(c[1]), std::int16_t(c[2])}};

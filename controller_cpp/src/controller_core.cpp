@@ -75,7 +75,7 @@ void ArmController::on_status(const rig::joint_status_t& status) {
     return;
   }
   status_ = status;
-  if (settings_.learn) joint_history_.add(status.utime, Eigen::Map<const Vec6>(status.position.data()));
+  if (keeps_history()) joint_history_.add(status.utime, Eigen::Map<const Vec6>(status.position.data()));
 }
 
 std::optional<KsomModel> ArmController::refined_model() const {
@@ -132,10 +132,11 @@ ArmStep ArmController::servo(const rig::vision_features_t& f, const Vec4& u_c, c
   if (status_) q = Eigen::Map<const Vec6>(status_->position.data());
   std::int64_t image_utime = 0;   // the stereo pair's mean source time
   for (auto t : f.source_utime) image_utime += t / kStereoCameras;
-  // Only the refinement pairs features with the joints of their images' time.
-  const std::optional<Vec6> q_image = settings_.learn ? joint_history_.at(image_utime) : std::nullopt;
+  // Only the refinement and the delay compensation need the joints of the images' time.
+  const std::optional<Vec6> q_image = keeps_history() ? joint_history_.at(image_utime) : std::nullopt;
   const ArmStep step = law_->step({f.utime, u_c, u_t, settings_.feed_forward ? velocity : Vec4::Zero(),
-                                   status_ ? &q : nullptr, image_utime, q_image ? &*q_image : nullptr});
+                                   status_ ? &q : nullptr, status_ ? status_->utime : 0, image_utime,
+                                   q_image ? &*q_image : nullptr});
   if (ksom_) {
     counters_.refinements = ksom_->refinements();
     counters_.refinements_refused = ksom_->refusals();

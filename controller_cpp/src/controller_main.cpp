@@ -12,6 +12,7 @@
 #include <iostream>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
+#include <optional>
 #include <string>
 #include <system_error>
 #include <vector>
@@ -39,9 +40,12 @@ Settings: config/controller.yaml (<rig>.*).
   --model FILE          KSOM model file written by ksom_train (required for law ksom;
                         `rig run` trains and caches one under build/models/)
   --kp VALUE|paper      proportional gain of the 7-DOF laws, s^-1 ("paper": kp_paper = 0.05)
-  --feed-forward        feed the target's image velocity forward (7-DOF)
-  --ksom-paper          the paper-literal ksom law (winner's precomputed ΣhA, no
-                        null-space pull), whatever config's ksom.servo says
+  --feed-forward        feed the target's image velocity forward (7-DOF; default from config)
+  --no-feed-forward     do not (the paper's P law)
+  --ksom-paper          the paper-literal ksom law, whatever config's ksom.servo says: winner's
+                        precomputed ΣhA, P law without feed-forward (unless --feed-forward),
+                        at kp (the other laws' gain; the configured ksom law's is ksom.servo.kp),
+                        no pull, integral or delay compensation
   --null-gain K         ksom null-space pull gain K_n, s^-1 (0: off; default from config)
   --learn FILE          ksom: refine the map on-line while servoing (config ksom.learn) and
                         write the refined model to FILE (a new file, not --model) every 10 s
@@ -169,14 +173,17 @@ auto law_from_option(const std::string& law, FromName from_name, const std::stri
 int run(int argc, char** argv) {
   std::string rig_name, law, model_path, kp_opt, lcm_url_opt, publish_url;
   std::string null_gain_opt, learn_path;
-  bool feed_forward = false, check = false, ksom_paper = false;
+  bool check = false, ksom_paper = false;
+  std::optional<bool> feed_forward;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {
       std::cout << kHelp;
       return 0;
-    } else if (a == "--feed-forward") {
-      feed_forward = true;
+    } else if (a == "--feed-forward" || a == "--no-feed-forward") {
+      if (feed_forward && *feed_forward != (a == "--feed-forward"))
+        throw UsageError("--feed-forward and --no-feed-forward together");
+      feed_forward = a == "--feed-forward";
     } else if (a == "--ksom-paper") {
       ksom_paper = true;
     } else if (a == "--check") {
@@ -202,14 +209,18 @@ int run(int argc, char** argv) {
   if (rig.kind == "powercube7") {
     ArmSettings s = load_arm_settings(rig, section);
     if (!law.empty()) s.law = law_from_option(law, arm_law_from_name, arm_law_names(), rig);
-    if (kp_opt == "paper") s.kp = s.kp_paper;
-    else if (!kp_opt.empty()) s.kp = parse_numbers(kp_opt, "--kp").at(0);
-    if (feed_forward) s.feed_forward = true;
     if (ksom_paper) {  // the remedies of issue 14 off; the rest of ksom.servo is unused then
       s.servo.continuous = false;
       s.servo.null_gain = 0;
       s.servo.integral_gain = 0;
+      s.servo.delay_compensation = false;
+      s.feed_forward = false;
+    } else if (s.law == ArmLawKind::ksom) {
+      s.kp = s.ksom_kp;
     }
+    if (kp_opt == "paper") s.kp = s.kp_paper;
+    else if (!kp_opt.empty()) s.kp = parse_numbers(kp_opt, "--kp").at(0);
+    if (feed_forward) s.feed_forward = *feed_forward;
     if (!null_gain_opt.empty()) {
       s.servo.null_gain = parse_numbers(null_gain_opt, "--null-gain").at(0);
       if (s.servo.null_gain < 0) throw UsageError("--null-gain must be >= 0");
@@ -237,6 +248,9 @@ int run(int argc, char** argv) {
       ksom_detail += ", learning into " + learn_path;
     }
     law_name = name(s.law);
+    char gain[96];
+    std::snprintf(gain, sizeof gain, " (Kp %g s^-1, %s)", s.kp, s.feed_forward ? "feed-forward" : "no feed-forward");
+    law_name += gain;
     arm = std::make_unique<ArmController>(rig, s, std::move(model));
   } else {
     if (!learn_path.empty()) throw UsageError("--learn refines a KSOM map: rig " + rig.name + " has none");

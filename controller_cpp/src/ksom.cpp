@@ -296,7 +296,7 @@ double KsomServoMap::kernel(const Vec4& u, int start, const KsomServoOptions& o,
 
 void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, KsomBlend& out,
                          bool with_null) const {
-  const bool need_null = with_null || o.null_gain > 0;
+  const bool need_null = with_null || o.null_gain > 0 || o.delay_compensation;
   const double s = kernel(u, start, o, out.winner);
   if (s <= 0) return winner_only(u, out);
   out.A.setZero();

@@ -10,6 +10,7 @@
 
 #include "controller/analysis.hpp"
 #include "controller/cli.hpp"
+#include "controller/joint_history.hpp"
 #include "controller/laws.hpp"
 #include "controller/model_file.hpp"
 #include "controller/settings.hpp"
@@ -56,17 +57,28 @@ void write_diagnosis(const rig::Rig& rig, const ArmSettings& s, const KsomModel&
          const double a = 2 * M_PI * x / period;
          return Eigen::Vector3d(ea * std::sin(a), ey0 + eb * std::cos(a), ez0);
        }, period}};
-  const std::pair<std::string, KsomServoOptions> laws[] = {{"paper", KsomServoOptions{}}, {"configured", s.servo}};
+  struct Law {
+    std::string name;
+    KsomServoOptions options;
+    double kp;
+  };
+  const Law laws[] = {{"paper", KsomServoOptions{}, s.kp}, {"configured", s.servo, s.ksom_kp}};
   const double dt = 1.0 / 30;
   const PlantOptions plant{0.040, 0.03, 1};
-  for (const auto& [law_name, o] : laws) {
+  for (const auto& [law_name, o, kp] : laws) {
     const KsomServoMap map(m, s.servo_sigma, o.null_rank);
     for (const Task& task : tasks) {
       int winner = -1;
       Vec4 integral = Vec4::Zero();
+      JointHistory history;   // the joints at the images' time, for the delay compensation
+      std::int64_t now_us = 0;
       auto law = [&](bool ff) {
         return [&, ff](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) {
-          const KsomLawOutput out = ksom_law(map, o, uc, ut, ff ? ud : Vec4::Zero(), s.kp, winner, &q, &integral, dt);
+          history.add(now_us, q);
+          const auto q_image = history.at(now_us - static_cast<std::int64_t>(plant.delay_s * 1e6));
+          now_us += static_cast<std::int64_t>(dt * 1e6);
+          const KsomLawOutput out = ksom_law(map, o, uc, ut, ff ? ud : Vec4::Zero(), kp, winner, &q, &integral, dt,
+                                             q_image ? &*q_image : nullptr, plant.delay_s);
           winner = out.winner;
           return out.qdot;
         };
@@ -78,7 +90,7 @@ void write_diagnosis(const rig::Rig& rig, const ArmSettings& s, const KsomModel&
       const std::string path = dir + "/ksom_diagnosis_" + task.name + "_" + law_name + ".csv";
       std::ofstream f(path);
       if (!f) throw UsageError("cannot write " + path);
-      f << "# ksom law: " << describe(o) << "; kp " << s.kp << " s^-1, feed-forward; kinematic loop, 30 Hz, 40 ms, 0.03 px\n";
+      f << "# ksom law: " << describe(o) << "; kp " << kp << " s^-1, feed-forward; kinematic loop, 30 Hz, 40 ms, 0.03 px\n";
       f << "t_s,error_px,error_mm,winner,inverse_error_actual,inverse_error_node,drift_rad,a_jump\n";
       const auto rows = diagnose(fwd, map, o, run);
       for (size_t k = 0; k < rows.size(); ++k) {

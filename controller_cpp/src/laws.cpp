@@ -26,7 +26,7 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const Vec4& u_c, const Vec4& u_t
 
 KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options, const Vec4& u_c,
                        const Vec4& u_t, const Vec4& udot_t, double kp, int previous_winner, const Vec6* q,
-                       Vec4* integral, double dt) {
+                       Vec4* integral, double dt, const Vec6* q_image, double image_age_s) {
   KsomBlend b;
   const bool pull = options.null_gain > 0 && q != nullptr;
   KsomServoOptions o = options;
@@ -34,15 +34,25 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options,
   map.blend(u_c, previous_winner, o, b);
   KsomLawOutput out;
   out.winner = b.winner;
-  const Vec4 e = u_t - u_c;
+  Vec4 e = u_t - u_c;
+  if (options.delay_compensation && q && q_image)
+    e.noalias() += udot_t * image_age_s - b.G * (*q - *q_image);
   Vec4 v = udot_t + kp * e;
+  // The gates (KsomServoOptions::motion_gate_px_s): the integral by the target's motion, the pull by the
+  // image motion the law asks for (the approach to a still target too).
+  auto gate = [&](double speed) {
+    return options.motion_gate_px_s > 0 ? std::min(1.0, speed / options.motion_gate_px_s) : 1.0;
+  };
+  const double pull_gate = gate(v.norm());
   if (integral && options.integral_gain > 0) {
+    const double g = gate(udot_t.norm());
     if (options.integral_leak_s > 0) *integral *= std::max(0.0, 1 - dt / options.integral_leak_s);
-    *integral = (*integral + e * dt).cwiseMax(-options.integral_limit).cwiseMin(options.integral_limit);
-    v += options.integral_gain * *integral;
+    *integral = (*integral + g * e * dt).cwiseMax(-options.integral_limit).cwiseMin(options.integral_limit);
+    v += g * options.integral_gain * *integral;
   }
   out.qdot.noalias() = b.A * v;
-  if (pull) out.qdot.noalias() += options.null_gain * b.null_step(b.theta_map - *q, options.null_corrections);
+  if (pull && pull_gate > 0)
+    out.qdot.noalias() += pull_gate * options.null_gain * b.null_step(b.theta_map - *q, options.null_corrections);
   return out;
 }
 

@@ -79,7 +79,8 @@ Vec6 vec6(const std::vector<double>& v) {
 }  // namespace
 
 std::string describe(const KsomServoOptions& o) {
-  if (!o.continuous && o.null_gain <= 0 && o.integral_gain <= 0) return "paper-literal (winner's precomputed ΣhA)";
+  if (!o.continuous && o.null_gain <= 0 && o.integral_gain <= 0 && !o.delay_compensation)
+    return "paper-literal (winner's precomputed ΣhA)";
   char b[200];
   std::string map = o.continuous ? "continuous map (k " + std::to_string(o.neighbours) + ", rho " +
                                        std::to_string(o.rho).substr(0, 4) + ")"
@@ -95,6 +96,11 @@ std::string describe(const KsomServoOptions& o) {
                   o.integral_leak_s, o.integral_limit);
     out += b;
   }
+  if (o.motion_gate_px_s > 0 && (o.null_gain > 0 || o.integral_gain > 0)) {
+    std::snprintf(b, sizeof b, ", gated by the motion (full at %.3g px/s)", o.motion_gate_px_s);
+    out += b;
+  }
+  if (o.delay_compensation) out += ", feature delay compensated (Ḡ·Δθ since the image)";
   return out;
 }
 
@@ -123,9 +129,12 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   a.training.weights = vec6(numbers(k, "weights", 6, wk));
   if ((a.training.weights.array() <= 0).any()) fail(wk + ".weights", "must be > 0");
   a.servo_sigma = get<double>(k, "servo_sigma", wk);
+
   const std::string wsv = wk + ".servo";
   const YAML::Node sv = section(k, "servo", wk);
   KsomServoOptions& o = a.servo;
+  a.ksom_kp = get<double>(sv, "kp", wsv);
+  if (a.ksom_kp <= 0) fail(wsv + ".kp", "must be > 0");
   o.continuous = get<bool>(sv, "continuous", wsv);
   o.neighbours = get<int>(sv, "neighbours", wsv);
   o.rho = get<double>(sv, "rho", wsv);
@@ -135,6 +144,9 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   o.integral_gain = get<double>(sv, "integral_gain", wsv);
   o.integral_leak_s = get<double>(sv, "integral_leak_s", wsv);
   o.integral_limit = get<double>(sv, "integral_limit", wsv);
+  o.delay_compensation = get<bool>(sv, "delay_compensation", wsv);
+  o.motion_gate_px_s = get<double>(sv, "motion_gate_px_s", wsv);
+  if (o.motion_gate_px_s < 0) fail(wsv + ".motion_gate_px_s", "must be >= 0");
   if (o.integral_gain < 0 || o.integral_leak_s < 0 || o.integral_limit <= 0)
     fail(wsv, "integral_gain, integral_leak_s must be >= 0, integral_limit > 0");
   if (o.null_corrections < 0 || o.null_corrections > 4) fail(wsv + ".null_corrections", "must be 0..4");

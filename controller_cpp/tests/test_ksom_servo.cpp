@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "controller/analysis.hpp"
+#include "controller/joint_history.hpp"
 #include "controller/laws.hpp"
 #include "controller/prng.hpp"
 
@@ -197,6 +198,77 @@ TEST(KsomLaw, ContinuousMapWithPullTracksALineFromHome) {
   EXPECT_LT(std::sqrt(sum / double(line.error_mm.size() - first)), 3.0);
   const auto rows = diagnose(ideal.fwd, map, o, line);
   EXPECT_LT(rows.back().drift_rad, 0.2);
+}
+
+// The delay compensation predicts the tip features to the joints' time with
+// the map's own Ḡ: on an ideal map the command from the late image with the
+// joints of both times is the command from the features at the current joints,
+// to first order in the motion since the image.
+TEST(KsomLaw, DelayCompensationPredictsTheTipToTheJointsTime) {
+  for (double w3 : {1.0, 100.0}) {
+    IdealMap ideal(w3);
+    const KsomServoMap map(ideal.model, 0.05);
+    KsomServoOptions o;
+    o.delay_compensation = true;
+    Prng prng(11);
+    for (int n = 0; n < 50; ++n) {
+      const int idx = static_cast<int>(prng.uniform(0, ideal.model.size()));
+      const Vec6 q_image = ideal.model.theta[idx];
+      Vec6 dq;
+      for (int k = 0; k < 6; ++k) dq[k] = prng.normal();
+      const Vec6 q = q_image + 2e-3 * dq / dq.norm();      // ≈ 40 ms at 0.05 rad/s
+      const Vec4 u_image = ideal.fwd(q_image), u_now = ideal.fwd(q);
+      const Vec4 ut = u_image + Vec4(3, -2, 1, 2), udot(4, 1, -2, 0.5);
+      const double age = 0.04;
+      const Vec4 ut_now = ut + udot * age;
+      // The same winner for all three (the blend at u_image): only the error differs.
+      const int w = map.winner(u_image, -1);
+      const Mat64& a = map.inverse_jacobian(w);
+      const Vec6 exact = a * (udot + 5.0 * (ut_now - u_now));
+      const Vec6 late = a * (udot + 5.0 * (ut - u_image));
+      const Vec6 compensated = ksom_law(map, o, u_image, ut, udot, 5.0, w, &q, nullptr, 0, &q_image, age).qdot;
+      EXPECT_LT((compensated - exact).norm(), 0.05 * (late - exact).norm()) << "W3 " << w3 << " node " << idx;
+      // Without the joints of the image there is nothing to predict from: the late error as it is.
+      EXPECT_EQ(ksom_law(map, o, u_image, ut, udot, 5.0, w, &q).qdot, late);
+    }
+  }
+}
+
+// The point of the prediction: a gain that the 40 ms, 30 Hz feature loop
+// cannot hold uncompensated converges with it (ideal map, kinematic plant).
+// Measured on this plant: uncompensated the last second's worst error is
+// 1e-4 px at kp 20, 17 px at 28, 58 px at 35; compensated ≤ 2e-13 px up to
+// 45. kp 30 sits between, with margin on both sides.
+TEST(KsomLaw, DelayCompensationHoldsAGainTheLateLoopCannot) {
+  IdealMap ideal(1.0);
+  const KsomServoMap map(ideal.model, 0.05);
+  const Eigen::Vector3d goal(0.1, 0.6, 0.15);
+  const double dt = 1.0 / 30, delay = 0.04, kp = 30;
+  auto final_error = [&](bool compensate) {
+    KsomServoOptions o;
+    o.delay_compensation = compensate;
+    JointHistory history;
+    std::int64_t now_us = 0;
+    int winner = -1;
+    auto law = [&](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) {
+      history.add(now_us, q);
+      const auto q_image = history.at(now_us - static_cast<std::int64_t>(delay * 1e6));
+      now_us += static_cast<std::int64_t>(dt * 1e6);
+      const KsomLawOutput out =
+          ksom_law(map, o, uc, ut, ud, kp, winner, &q, nullptr, 0, q_image ? &*q_image : nullptr, delay);
+      winner = out.winner;
+      return out.qdot;
+    };
+    const Vec6 start = joints_for_point(ideal.fwd, Eigen::Vector3d(0.0, 0.55, 0.1), ideal.rig.powercube7.home.head<6>());
+    const ServoRun run = run_servo(ideal.fwd, start, [&](double) { return goal; }, law, dt, 150, PlantOptions{delay, 0, 1});
+    double worst_tail = 0;
+    for (size_t i = run.error_px.size() - 30; i < run.error_px.size(); ++i) worst_tail = std::max(worst_tail, run.error_px[i]);
+    return worst_tail;
+  };
+  const double late = final_error(false), compensated = final_error(true);
+  std::printf("kp %g: last second's worst error %.3g px late, %.3g px compensated\n", kp, late, compensated);
+  EXPECT_GT(late, 1.0);
+  EXPECT_LT(compensated, 0.05);
 }
 
 }  // namespace

@@ -184,3 +184,33 @@ def test_process_replay_branches_on_the_rig_kind_not_its_name(tmp_path):
     assert config.answered(cmd) == [("ARM_STATUS", 41)]
     assert process_replay.replay_config("controller", "powercube7", "ksom", None).answered(cmd) == \
         [("VISION_FEATURES", 41)]
+
+
+def controller_config():
+    from rigcommon.config import process_config
+    c = process_config("controller", "powercube7")
+    ff = "feed-forward" if c["feed_forward"] else "no feed-forward"
+    return c["ksom"]["servo"]["kp"], c["kp"], ff
+
+
+@pytest.mark.parametrize("flags, says", [
+    ([], "law ksom (Kp {ksom:g} s^-1, {ff}), "),                         # as config/controller.yaml says
+    (["--no-feed-forward"], "law ksom (Kp {ksom:g} s^-1, no feed-forward), "),
+    (["--feed-forward"], "law ksom (Kp {ksom:g} s^-1, feed-forward), "),
+    (["--ksom-paper"], "law ksom (Kp {base:g} s^-1, no feed-forward), paper-literal"),
+    (["--ksom-paper", "--feed-forward"], "law ksom (Kp {base:g} s^-1, feed-forward), paper-literal"),
+])
+def test_rig_runs_options_reach_the_controller(flags, says, tmp_path):
+    """`rig run`'s feed-forward and paper-literal options, through the table, as the controller reads them
+    (its --check prints the law it would run)."""
+    import subprocess
+    from rigtools.models import ensure_model
+    ksom, base, ff = controller_config()
+    parser = argparse.ArgumentParser()
+    launcher.add_arguments(parser)
+    args = parser.parse_args(["--rig", "powercube7", "--law", "ksom", *flags])
+    model = ensure_model("powercube7", lambda _text: None)
+    argv = process_table.realtime.program_argv(process_specs(args, tmp_path, model)["controller"].argv)
+    out = subprocess.run([*argv, "--check"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert says.format(ksom=ksom, base=base, ff=ff) in out.stdout, out.stdout

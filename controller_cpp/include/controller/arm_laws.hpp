@@ -25,6 +25,7 @@ struct ArmSample {
   Vec4 u_t = Vec4::Zero();     // target features, px
   Vec4 udot_t = Vec4::Zero();  // target image velocity fed forward (zero when off), px/s
   const Vec6* q = nullptr;     // measured joints 1-6 (nullptr: no ARM_STATUS yet)
+  std::int64_t q_utime = 0;    // when q was measured, µs
   std::int64_t image_utime = 0;     // when the images of u_c were taken, µs
   const Vec6* q_image = nullptr;    // measured joints at image_utime (nullptr: not known)
 };
@@ -63,7 +64,8 @@ class KsomLaw final : public ArmLaw {
 
   KsomLaw(std::unique_ptr<KsomModel> model, double servo_sigma, const KsomServoOptions& options, double kp,
           const KsomLearning& learning = {});
-  bool needs_joints() const override { return options_.null_gain > 0; }  // the null-space pull
+  // The null-space pull and the delay compensation work on the measured joints.
+  bool needs_joints() const override { return options_.null_gain > 0 || options_.delay_compensation; }
   ArmStep step(const ArmSample& x) override;
   void hold() override;
   // The model with the refined servo map (for save_model), and the refinement's counts.

@@ -66,7 +66,8 @@ class ArmController {
   TargetMemory target_memory_;
   const KsomLaw* ksom_;               // law_ when it is the ksom law, else nullptr
   std::optional<rig::joint_status_t> status_;
-  JointHistory joint_history_;       // ARM_STATUS joints by utime, kept only when learning
+  JointHistory joint_history_;       // ARM_STATUS joints by utime, kept only when keeps_history()
+  bool keeps_history() const { return settings_.learn || (ksom_ && settings_.servo.delay_compensation); }
   std::int64_t last_features_seq_ = -1;
   std::int64_t seq_ = 0;
   Counters counters_;

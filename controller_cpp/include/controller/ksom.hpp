@@ -141,6 +141,20 @@ struct KsomServoOptions {
   double integral_gain = 0;   // s⁻²; 0: off
   double integral_leak_s = 10;
   double integral_limit = 5;
+  // Feature-delay compensation: the features are ≈ 40 ms old when they arrive;
+  // the error is predicted to the time of the measured joints θ: the tip by
+  // u_c + Ḡ(θ − θ_image) (Ḡ, the blended W-metric Ā⁺, is the map's own
+  // estimate of LJ; θ_image the measured joints when the image was taken), the
+  // target by its fed-forward image velocity over the same interval. Needs
+  // both joint vectors (else no prediction).
+  bool delay_compensation = false;
+  // The pull and the integral serve tracking: both act in proportion to
+  // min(1, |u̇_t| / motion_gate_px_s) (the fed-forward target velocity), so a
+  // still target is reached by the P law alone (0: always on). Measured in the
+  // rig: with both always on, positioning decayed with a time constant of
+  // seconds (the PI pole near −K_i/kp; the pull's leak through the map's
+  // inexact null space) and ended at 0.1–0.3 px.
+  double motion_gate_px_s = 0;
 };
 
 // On-line refinement of the servo map while servoing (issue 14; seed 1's

@@ -35,9 +35,12 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const Vec4& u_c, const Vec4& u_t
 // joints, is needed only when options.null_gain > 0 (nullptr: no pull).
 // Default options give exactly the law above. `integral` (the state of the
 // integral action, updated here with the step `dt` s) may be nullptr: no integral.
+// `q_image` (the measured joints when u_c's images were taken, `image_age_s`
+// before q) is used by options.delay_compensation only.
 KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options, const Vec4& u_c,
                        const Vec4& u_t, const Vec4& udot_t, double kp, int previous_winner, const Vec6* q,
-                       Vec4* integral = nullptr, double dt = 0);
+                       Vec4* integral = nullptr, double dt = 0, const Vec6* q_image = nullptr,
+                       double image_age_s = 0);
 
 // Moore–Penrose pseudo-inverse of the weighted image Jacobian mapped back to
 // joint space: W^{-1/2} (LJ W^{-1/2})⁺ (complete orthogonal decomposition).

@@ -15,6 +15,7 @@ namespace ctrl {
 struct ArmSettings {           // powercube7
   ArmLawKind law = ArmLawKind::ksom;
   double kp = 0, kp_paper = 0;           // s⁻¹
+  double ksom_kp = 0;                    // s⁻¹, the configured ksom law's gain (ksom.servo.kp; kp: --ksom-paper)
   bool feed_forward = false;
   double feed_forward_smoothing = 0;
   double stale_after_s = 0, status_stale_after_s = 0;

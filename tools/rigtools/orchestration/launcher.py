@@ -54,8 +54,15 @@ def add_arguments(parser, scenario: bool = True) -> None:
     parser.add_argument("--rig", default="powercube7", choices=list(TASKS))
     parser.add_argument("--law", help="ksom, ibvs-global, ibvs-local (powercube7); pd-rbf, pd (vertical2)")
     parser.add_argument("--model", help="KSOM model file (default: trained on demand, cached by config hash)")
-    parser.add_argument("--feed-forward", action="store_true",
-                        help="7-DOF: feed the target's image velocity forward (θ̇ = ΣhA(u̇_t + Kp e))")
+    ff = parser.add_mutually_exclusive_group()
+    ff.add_argument("--feed-forward", action="store_true", default=None,
+                    help="7-DOF: feed the target's image velocity forward (θ̇ = ΣhA(u̇_t + Kp e)); default from "
+                         "config/controller.yaml")
+    ff.add_argument("--no-feed-forward", dest="feed_forward", action="store_false",
+                    help="7-DOF: do not (the paper's P law)")
+    parser.add_argument("--ksom-paper", action="store_true",
+                        help="ksom: the paper-literal law (winner's ΣhA, P law at kp, no feed-forward "
+                             "unless --feed-forward), whatever ksom.servo says")
     parser.add_argument("--learn", metavar="FILE",
                         help="ksom: refine the map on-line while servoing and write the refined model to FILE "
                              "(a new file; `--model FILE` servos with it later)")

@@ -45,7 +45,8 @@ class Settings:
     run_dir: Path | None = None             # None: a run without a folder (process replay)
     model: Path | str | None = None
     lcm_url: str | None = None
-    feed_forward: bool = False
+    feed_forward: bool | None = None        # None: config/controller.yaml decides
+    ksom_paper: bool = False                # the paper-literal ksom law (controller --ksom-paper)
     learn: Path | str | None = None         # ksom: refine the map on-line into this new model file
     sim_can_loss: float = 0.0
     host: str | None = None
@@ -53,7 +54,8 @@ class Settings:
     @classmethod
     def of(cls, args, run_dir: Path, model: Path | None, host: str | None = None) -> "Settings":
         return cls(rig=args.rig, law=getattr(args, "law", None), run_dir=Path(run_dir), model=model,
-                   lcm_url=getattr(args, "lcm_url", None), feed_forward=bool(getattr(args, "feed_forward", False)),
+                   lcm_url=getattr(args, "lcm_url", None), feed_forward=getattr(args, "feed_forward", None),
+                   ksom_paper=bool(getattr(args, "ksom_paper", False)),
                    learn=getattr(args, "learn", None), sim_can_loss=float(getattr(args, "sim_can_loss", 0) or 0), host=host)
 
     @property
@@ -125,8 +127,10 @@ def _controller_argv(s: Settings) -> list[str]:
     argv = [str(BUILD / "controller_cpp" / "controller"), "--rig", s.rig, "--law", s.law, *s.url]
     if s.model is not None:
         argv += ["--model", str(s.model)]
-    if s.feed_forward:
-        argv.append("--feed-forward")
+    if s.feed_forward is not None:
+        argv.append("--feed-forward" if s.feed_forward else "--no-feed-forward")
+    if s.ksom_paper:
+        argv.append("--ksom-paper")
     if s.learn:
         argv += ["--learn", str(Path(s.learn).resolve())]
     return argv

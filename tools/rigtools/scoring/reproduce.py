@@ -33,23 +33,27 @@ class Experiment:
     rig: str
     law: str
     weighting: str | None = None
-    feed_forward: bool = False
+    feed_forward: bool | None = None     # None: as config/controller.yaml says
+    ksom_paper: bool = False             # the paper-literal ksom law (rig run --ksom-paper)
 
     def argv(self, model: Path | None, runs: Path) -> list[str]:
         a = [RIG, "run", "--rig", self.rig, "--law", self.law, "--task", "all", "--runs-dir", str(runs)]
         if model is not None:
             a += ["--model", str(model)]
-        return a + (["--feed-forward"] if self.feed_forward else [])
+        if self.feed_forward is not None:
+            a.append("--feed-forward" if self.feed_forward else "--no-feed-forward")
+        return a + (["--ksom-paper"] if self.ksom_paper else [])
 
 
 EXPERIMENTS = [
+    # the configured ksom law (what make run uses) and the paper-literal one, both maps
     Experiment("ksom-min-norm", "powercube7", "ksom", "min-norm"),
     Experiment("ksom-weighted", "powercube7", "ksom", "weighted"),
-    Experiment("ksom-min-norm-ff", "powercube7", "ksom", "min-norm", feed_forward=True),
-    Experiment("ksom-weighted-ff", "powercube7", "ksom", "weighted", feed_forward=True),
-    Experiment("ibvs-global", "powercube7", "ibvs-global"),
+    Experiment("ksom-paper-min-norm", "powercube7", "ksom", "min-norm", ksom_paper=True),
+    Experiment("ksom-paper-weighted", "powercube7", "ksom", "weighted", ksom_paper=True),
+    Experiment("ibvs-global", "powercube7", "ibvs-global", feed_forward=False),
     Experiment("ibvs-global-ff", "powercube7", "ibvs-global", feed_forward=True),
-    Experiment("ibvs-local", "powercube7", "ibvs-local"),
+    Experiment("ibvs-local", "powercube7", "ibvs-local", feed_forward=False),
     Experiment("vertical2-pd-rbf", "vertical2", "pd-rbf"),
     Experiment("vertical2-pd", "vertical2", "pd"),
 ]

@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rigcommon.config import REPO_ROOT  # noqa: E402
+from rigcommon.config import REPO_ROOT, process_config  # noqa: E402
 
 from .html_report import write_html  # noqa: E402
 from .report import ksom_figures, save  # noqa: E402
@@ -23,20 +23,38 @@ from .results import legend  # noqa: E402
 from .run_log import load_run  # noqa: E402
 from .scores import joint_travel_rad  # noqa: E402
 
-POWERCUBE7_COLUMNS = ["ksom-min-norm", "ksom-weighted", "ksom-min-norm-ff", "ksom-weighted-ff",
+POWERCUBE7_COLUMNS = ["ksom-min-norm", "ksom-weighted", "ksom-paper-min-norm", "ksom-paper-weighted",
                       "ibvs-global", "ibvs-global-ff", "ibvs-local"]
 
 # Why a goal is missed, by figure: stated once here, shown only beside a miss,
 # and backed by the side-by-side columns of the same table.
-def limits(speed_m_s: float, kp: float) -> dict[str, str]:
+def limits(speed_m_s: float, kp: float, ksom_kp: float) -> dict[str, str]:
     return {
         "positioning": "the tracker's noise (≈0.03 px per coordinate) and the KSOM's local ΣhA at the goal set the "
                        "floor the proportional loop settles to",
-        "tracking": f"without feed-forward the proportional loop lags by v/Kp ({100 * speed_m_s:g} cm/s at "
-                    f"Kp = {kp:g} s⁻¹ ≈ {1e3 * speed_m_s / kp:.0f} mm); with feed-forward the residual is the error "
-                    "of the learnt ΣhA on the 7×7×7 lattice (compare the ibvs-global-ff column: the same loop with "
-                    "the exact model Jacobian) and the 30 Hz, ≈40 ms-delayed feature loop",
+        "tracking": f"with feed-forward the residual is the error of the learnt inverse on the 7×7×7 lattice "
+                    f"divided by Kp (= {ksom_kp:g} s⁻¹; compare the ibvs-global-ff column: the same loop with the "
+                    "exact model Jacobian) and the 30 Hz, ≈40 ms-delayed feature loop; without feed-forward (the "
+                    f"paper-literal columns) the loop also lags by v/Kp ({100 * speed_m_s:g} cm/s at Kp = {kp:g} s⁻¹ "
+                    f"≈ {1e3 * speed_m_s / kp:.0f} mm)",
     }
+
+
+def configured_ksom(c: dict) -> str:
+    """The configured ksom law in words, from config/controller.yaml's powercube7 section."""
+    s = c["ksom"]["servo"]
+    parts = [f"Kp = {s['kp']:g} s⁻¹", "feed-forward" if c["feed_forward"] else "no feed-forward",
+             f"continuous map (k {s['neighbours']})" if s["continuous"] else "winner's ΣhA"]
+    if s["null_gain"] > 0:
+        parts.append(f"null-space pull K_n = {s['null_gain']:g} s⁻¹")
+    if s["integral_gain"] > 0:
+        parts.append(f"integral K_i = {s['integral_gain']:g} s⁻²")
+    if s["null_gain"] > 0 or s["integral_gain"] > 0:
+        if s["motion_gate_px_s"] > 0:
+            parts.append(f"both gated by the motion (full at {s['motion_gate_px_s']:g} px/s)")
+    if s["delay_compensation"]:
+        parts.append("feature delay compensated")
+    return ", ".join(parts)
 
 
 def by_task(entry: dict) -> dict[str, dict]:
@@ -82,7 +100,7 @@ def goals_table(entries: dict, travel: dict, why: dict[str, str]) -> list[str]:
         rows.append(f"| {text} | {shown} | {verdict(ok)} | {limit if ok is False else ''} |")
 
     for w, line_goal in (("min-norm", 0.35), ("weighted", 0.6)):
-        labels = [f"ksom-{w}", f"ksom-{w}-ff"]
+        labels = [f"ksom-{w}", f"ksom-paper-{w}"]
         row(f"positioning final error ≤ 0.05 px, ksom {w}", *best(entries, labels, "positioning", "final_error_px"),
             0.05, why["positioning"])
         row(f"line r.m.s. ≤ {line_goal} mm, ksom {w}", *best(entries, labels, "line", "rms_error_mm"), line_goal,
@@ -189,6 +207,7 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
                  seconds: float) -> Path:
     entries = {e["label"]: e for e in entry_list}
     travel = {e["label"]: joint3_travel(e) for e in entry_list if e["rig"] == "powercube7"}
+    cfg_ctrl = process_config("controller", "powercube7")
     cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
                 if line.startswith("model name")), platform.machine())
     rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -199,13 +218,18 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
           f"* date: {started:%Y-%m-%d %H:%M} UTC; took {seconds / 60:.1f} min",
           f"* machine: {cpu}, {os.cpu_count()} cores; git {rev}",
           f"* line at {cfg7.tasks['line']['speed_m_s'] * 100:g} cm/s, ellipse period {cfg7.tasks['ellipse']['period_s']:g} s "
-          f"(the paper gives no speed); Kp = {kp:g} s⁻¹ (the paper's 0.05 read literally is a 20 s time constant)", ""]
+          f"(the paper gives no speed); Kp = {kp:g} s⁻¹ for the ibvs laws and the paper-literal ksom law, "
+          f"{cfg_ctrl['ksom']['servo']['kp']:g} s⁻¹ for the configured ksom law (the paper's 0.05 read literally is a "
+          "20 s time constant)", ""]
     md += ["## Training", ""] + [f"* {w}: `{Path(t['model']).name}`, {t['seconds']:.1f} s (training and caching)"
                                  for w, t in trained.items()] + [""]
-    why = limits(cfg7.tasks["line"]["speed_m_s"], kp)
+    why = limits(cfg7.tasks["line"]["speed_m_s"], kp, cfg_ctrl["ksom"]["servo"]["kp"])
     md += ["## Goals", ""] + goals_table(entries, travel, why) + [""]
     md += ["## Seed 1 (KSOM, PowerCube 7-DOF): paper vs rig", "",
-           "Columns: the law, the map's weighting, `-ff` = with the target's image velocity fed forward.", ""]
+           f"Columns: the law and the map's weighting. `ksom-*`: the configured ksom law, what `make run` uses "
+           f"({configured_ksom(cfg_ctrl)}); `ksom-paper-*`: the paper-literal law (`--ksom-paper`: the winner's "
+           f"precomputed ΣhA, P law at Kp = {cfg_ctrl['kp']:g} s⁻¹, no feed-forward); `-ff` = with "
+           "the target's image velocity fed forward.", ""]
     md += seed1_table(entries, cfg7, travel) + [""]
     md += ["## Seed 2 (PD + RBF gravity compensation, 2-DOF vertical arm)", ""] + seed2_table(entries) + [""]
     md += ["What the figures mean (both tables):", ""] + [f"* {line}" for line in
