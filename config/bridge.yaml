@@ -14,7 +14,7 @@ powercube7:
   current_scale: 1.0          # fraction of max_current allowed
   limit_braking_gain: 5.0     # A per rad/s, current mode, moving outwards inside the margin
   limit_deceleration_fraction: 0.5  # plan limit stops at this part of max_acceleration
-  velocity_window_s: 0.02     # velocity from the acks' positions over this window (unused while polled)
+  velocity_window_s: 0.02     # velocity from the motion acks' positions over this window
   # Parameters polled round-robin (0x41 velocity, 0x4D current). The velocity comes from the motion
   # acks' positions: polling it too was 7 more requests and replies a cycle, ~1400 frames/s that
   # the emulator and the bridge each receive and decode (a third of the rig's CAN traffic).

@@ -13,7 +13,7 @@ import numpy as np
 
 import rig
 from rigcommon.config import REPO_ROOT, lcm_url
-from rigtools.orchestration.launcher import default_law
+from rigtools.orchestration.launcher import default_law, flush_pending_writes
 from rigtools.orchestration.process_table import process_specs
 from rigtools.orchestration.procs import ManagedProcess
 
@@ -91,6 +91,10 @@ def started(names, rig_name, tmp_path, bus: Bus, law=None, model=None, lcm_url=N
     args.rig, args.law, args.lcm_url = rig_name, law or default_law(rig_name), lcm_url
     specs = process_specs(args, tmp_path, model)
     procs: list[ManagedProcess] = []
+    # As the launcher does: the page cache of the previous tests' logs written back first. Left to the
+    # kernel, a writeback lands inside the test and stalls loopback UDP between the bridge and the
+    # emulated modules (up to 100 ms under a large one: bench/probe_loopback_latency.py).
+    flush_pending_writes()
     try:
         for name in names:
             proc = specs[name]
