@@ -26,6 +26,8 @@ def test_powercube7_ksom_positioning_converges_within_limits(tmp_path):
     assert r["min_joint_limit_margin_rad"] > 0 and r["max_joint_speed_ratio"] <= 1.0
     assert r["rms_error_mm"] is not None and r["max_error_px"] > 20   # it did move from start to goal
     assert "positioning" in proc.stdout and "paper" in proc.stdout
+    # the table names the law and options the controller itself said it runs (controller --check)
+    assert r["law_detail"].startswith("law ksom (Kp ") and f"  controller: {r['law_detail']}" in proc.stdout, r
 
 
 

@@ -209,6 +209,8 @@ int run(int argc, char** argv) {
   if (rig.kind == "powercube7") {
     ArmSettings s = load_arm_settings(rig, section);
     if (!law.empty()) s.law = law_from_option(law, arm_law_from_name, arm_law_names(), rig);
+    if (ksom_paper && s.law != ArmLawKind::ksom)
+      throw UsageError("--ksom-paper selects the paper-literal ksom law: it needs law ksom");
     if (ksom_paper) {  // the remedies of issue 14 off; the rest of ksom.servo is unused then
       s.servo.continuous = false;
       s.servo.null_gain = 0;

@@ -214,3 +214,13 @@ def test_rig_runs_options_reach_the_controller(flags, says, tmp_path):
     out = subprocess.run([*argv, "--check"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert says.format(ksom=ksom, base=base, ff=ff) in out.stdout, out.stdout
+
+
+def test_the_paper_literal_ksom_law_needs_law_ksom(tmp_path):
+    import subprocess
+    parser = argparse.ArgumentParser()
+    launcher.add_arguments(parser)
+    args = parser.parse_args(["--rig", "powercube7", "--law", "ibvs-global", "--ksom-paper"])
+    argv = process_table.realtime.program_argv(process_specs(args, tmp_path, None)["controller"].argv)
+    out = subprocess.run([*argv, "--check"], capture_output=True, text=True)
+    assert out.returncode != 0 and "--ksom-paper selects the paper-literal ksom law: it needs law ksom" in out.stderr

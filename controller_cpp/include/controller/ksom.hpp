@@ -148,12 +148,14 @@ struct KsomServoOptions {
   // target by its fed-forward image velocity over the same interval. Needs
   // both joint vectors (else no prediction).
   bool delay_compensation = false;
-  // The pull and the integral serve tracking: both act in proportion to
-  // min(1, |u̇_t| / motion_gate_px_s) (the fed-forward target velocity), so a
-  // still target is reached by the P law alone (0: always on). Measured in the
-  // rig: with both always on, positioning decayed with a time constant of
-  // seconds (the PI pole near −K_i/kp; the pull's leak through the map's
-  // inexact null space) and ended at 0.1–0.3 px.
+  // Gates (0: always on): the pull acts in proportion to min(1, |u̇_t + kp ê| /
+  // motion_gate_px_s) — on while the law asks for image motion, the approach
+  // to a still target included — and the integral to min(1, |u̇_t| / it), the
+  // fed-forward target velocity: a still target is settled by the P law alone.
+  // Measured in the rig: with both always on, positioning decayed with a time
+  // constant of seconds (the PI pole near −K_i/kp; the pull's leak through the
+  // map's inexact null space) and ended at 0.1–0.3 px; gated 0.015 px. Gating
+  // the pull by |u̇_t| too left it off in the approach: the line then 10.8 mm.
   double motion_gate_px_s = 0;
 };
 

@@ -260,7 +260,7 @@ def _launch_locked(args, with_scenario: bool, rig_cfg, lock: MachineLock) -> int
             Path(args.model) if args.model else None)
     except RuntimeError as exc:         # ksom_train refused the configuration (its reason is above)
         raise ConfigError(str(exc)) from None
-    prestart.check_controller(args, model)
+    args.law_detail = prestart.check_controller(args, model)
     run_dir = new_run_dir(Path(args.runs_dir))
     lock.note_run_dir(run_dir)
     say(f"run folder {run_dir}")
@@ -335,6 +335,7 @@ def run_scenario(args, bus: Rig, rig_cfg) -> list[dict]:
     results = []
     for task in tasks:
         results.append(scenario.run_task(task, check=bus.check))
+        results[-1]["law_detail"] = getattr(args, "law_detail", "")   # what the controller said it runs
         print()
         r = results[-1]
         say(f"{task.name}: final {fmt(r['final_error_px'], '{:.3f}')} px, rms {fmt(r['rms_error_px'], '{:.3f}')} px")

@@ -5,6 +5,7 @@ failure raises ConfigError naming the file and the problem; nothing has been
 started and no run folder exists."""
 from __future__ import annotations
 
+import re
 import subprocess
 from pathlib import Path
 
@@ -21,21 +22,28 @@ def check_configs(args) -> None:
     _check(args, None, needs_model=False)
 
 
-def check_controller(args, model: Path | None) -> None:
-    """The checks that need the model it will use (the controller --check)."""
-    _check(args, model, needs_model=True)
+def check_controller(args, model: Path | None) -> str:
+    """The checks that need the model it will use (the controller --check); returns what the
+    controller says it will run ("law ksom (Kp 6 s^-1, feed-forward), continuous map ...")."""
+    said = _check(args, model, needs_model=True)
+    return next((m.group(1) for line in said if (m := CONTROLLER_SAYS.search(line))), "")
 
 
-def _check(args, model: Path | None, needs_model: bool) -> None:
+CONTROLLER_SAYS = re.compile(r"^controller: configuration of rig \S+, (law .*) is fine$")
+
+
+def _check(args, model: Path | None, needs_model: bool) -> list[str]:
     procs = [p for p in process_table.for_rig(args.rig) if p.check is not None and p.check.needs_model == needs_model]
     for p in procs:
         if p.check.load is not None:
             p.check.load(args.rig)
     if not needs_model:
         lcm_url(args.lcm_url)
+    said = []
     for p in procs:
         if p.check.flag is not None:
-            _run_check(_argv(args, model, p))
+            said += _run_check(_argv(args, model, p)).splitlines()
+    return said
 
 
 def _argv(args, model: Path | None, p: process_table.Process) -> list[str]:
@@ -44,7 +52,7 @@ def _argv(args, model: Path | None, p: process_table.Process) -> list[str]:
     return process_table.command(p, settings, process_table.hosts_of(args)) + [p.check.flag]
 
 
-def _run_check(argv: list[str]) -> None:
+def _run_check(argv: list[str]) -> str:
     try:
         out = subprocess.run(argv, capture_output=True, text=True, timeout=CHECK_TIMEOUT_S)
     except (OSError, subprocess.TimeoutExpired) as exc:
@@ -52,3 +60,4 @@ def _run_check(argv: list[str]) -> None:
     if out.returncode != 0:
         detail = (out.stderr or out.stdout).strip() or f"exit status {out.returncode}"
         raise ConfigError(f"{Path(argv[0]).name} refuses its configuration, nothing started:\n    {detail}")
+    return out.stdout

@@ -196,6 +196,7 @@ def write_report(path: Path, rig_name: str | None = None, mcap: bool = False) ->
                "|" + "---|" * len(COLUMNS)]
         for r in results:
             md.append("| " + " | ".join(fmt(r.get(k), spec) for k, _, spec in COLUMNS) + " |")
+        md += ["", *(f"Controller: {d}." for d in sorted({r["law_detail"] for r in results if r.get("law_detail")}))]
         md += ["", "What the figures mean:", ""] + [f"* {line}" for line in legend(results)]
         for r in results:
             for problem in limit_violations(r):

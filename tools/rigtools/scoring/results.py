@@ -66,6 +66,9 @@ def print_results(results: list[dict], rig) -> None:
         timing = r.get("timing")
         if timing is not None and not timing["valid"]:
             print(f"  INVALID {r['task']}: not a real-time measurement: " + "; ".join(timing["invalid_reasons"]))
+    details = sorted({r["law_detail"] for r in results if r.get("law_detail")})
+    for detail in details:
+        print(f"  controller: {detail}")
     timed = [r["timing"] for r in results if r.get("timing")]
     if timed:
         rates = {}
