@@ -40,21 +40,10 @@ def limits(speed_m_s: float, kp: float, ksom_kp: float) -> dict[str, str]:
     }
 
 
-def configured_ksom(c: dict) -> str:
-    """The configured ksom law in words, from config/controller.yaml's powercube7 section."""
-    s = c["ksom"]["servo"]
-    parts = [f"Kp = {s['kp']:g} s⁻¹", "feed-forward" if c["feed_forward"] else "no feed-forward",
-             f"continuous map (k {s['neighbours']})" if s["continuous"] else "winner's ΣhA"]
-    if s["null_gain"] > 0:
-        parts.append(f"null-space pull K_n = {s['null_gain']:g} s⁻¹")
-    if s["integral_gain"] > 0:
-        parts.append(f"integral K_i = {s['integral_gain']:g} s⁻²")
-    if s["null_gain"] > 0 or s["integral_gain"] > 0:
-        if s["motion_gate_px_s"] > 0:
-            parts.append(f"both gated by the motion (full at {s['motion_gate_px_s']:g} px/s)")
-    if s["delay_compensation"]:
-        parts.append("feature delay compensated")
-    return ", ".join(parts)
+def law_of(entries: dict, label: str) -> str:
+    """The law and options of an experiment as its controller stated them (results' law_detail)."""
+    said = [r.get("law_detail") for r in entries.get(label, {}).get("results", []) if r.get("law_detail")]
+    return said[0] if said else "as config/controller.yaml ksom.servo says"
 
 
 def by_task(entry: dict) -> dict[str, dict]:
@@ -227,7 +216,7 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
     md += ["## Goals", ""] + goals_table(entries, travel, why) + [""]
     md += ["## Seed 1 (KSOM, PowerCube 7-DOF): paper vs rig", "",
            f"Columns: the law and the map's weighting. `ksom-*`: the configured ksom law, what `make run` uses "
-           f"({configured_ksom(cfg_ctrl)}); `ksom-paper-*`: the paper-literal law (`--ksom-paper`: the winner's "
+           f"({law_of(entries, 'ksom-min-norm')}); `ksom-paper-*`: the paper-literal law (`--ksom-paper`: the winner's "
            f"precomputed ΣhA, P law at Kp = {cfg_ctrl['kp']:g} s⁻¹, no feed-forward); `-ff` = with "
            "the target's image velocity fed forward.", ""]
     md += seed1_table(entries, cfg7, travel) + [""]
