@@ -18,7 +18,9 @@ def test_led_occluded_for_a_second(tmp_path, fault_row, rig_run):
     run = rig_run("--rig", "powercube7", "--law", "ksom", "--task", "positioning", "--json", str(out))
     run.wait_for("[positioning] scored")
     sim = run.pid_of("sim_arm")
-    time.sleep(0.3)                      # the arm is on its way to the goal
+    # The step to the goal starts with the phase's first line; measured at Kp 6
+    # the joints peak near 2 rad/s 0.3 s in and are below 0.05 rad/s from 0.8 s.
+    time.sleep(0.2)
     dark_at = time.time()
     os.kill(sim, signal.SIGUSR1)
     time.sleep(DARK_S)

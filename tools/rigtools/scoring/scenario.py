@@ -248,15 +248,16 @@ def run(args) -> int:
 
 
 def progress_printer(period: float = 1.0):
-    """Live progress: one line per second (rewritten in place on a terminal)."""
-    last = [0.0]
+    """Live progress: a line as each phase begins, then one per second
+    (rewritten in place on a terminal)."""
+    last = [0.0, None]
     tty = sys.stdout.isatty()
 
     def show(task, phase, t, err):
         now = time.monotonic()
-        if now - last[0] < period:
+        if now - last[0] < period and last[1] == (task, phase):
             return
-        last[0] = now
+        last[:] = [now, (task, phase)]
         text = f"[{task}] {phase:8s} t = {t:6.1f} s  |e| = " + (f"{err:8.3f} px" if err is not None else "   (no features)")
         print(("\r" + text + "   ") if tty else text, end="" if tty else "\n", flush=True)
     return show
