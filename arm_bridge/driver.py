@@ -2,9 +2,10 @@
 startup (find, reset, home, check limits) and the per-cycle exchange.
 
 Every frame sent and received goes to `on_frame(direction, can.Message)`
-(CAN_TRAFFIC mirror, CAN log). udp_multicast returns our own frames: host
-ids are skipped, reply ids are read, any other id is counted as foreign
-(and mirrored); powercube.ids says which id is which.
+(CAN_TRAFFIC mirror, CAN log). Host ids are skipped (udp_multicast returns
+our own frames, unless the bus was opened with their echoes dropped in the
+kernel, as arm_bridge does), reply ids are read, any other id is counted as
+foreign (and mirrored); powercube.ids says which id is which.
 
 Every reply frame read ends up in exactly one place: the reply to a
 request of this exchange, a late reply to a request that timed out

@@ -87,13 +87,14 @@ def main(argv=None) -> int:
         return send_request(args, lc, rig_cfg.name)
 
     import can
+    from powercube import ids
     from powercube.canbus import bus_settings, open_bus
 
     from .bridge import Bridge
     from .driver import StartupError
     where = bus_settings(args.can_interface, args.can_channel, args.can_bitrate)
     try:
-        bus = open_bus(PROG, args.can_interface, args.can_channel, args.can_bitrate)
+        bus = open_bus(PROG, args.can_interface, args.can_channel, args.can_bitrate, own_ids=ids.host_ids())
     except (can.CanError, OSError, ValueError, ImportError) as exc:
         print(f"{PROG}: cannot open CAN bus {where}: {exc}", file=sys.stderr)
         return 4

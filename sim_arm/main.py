@@ -78,6 +78,7 @@ def main(argv=None) -> int:
 
     import lcm
     import rig as rigtypes
+    from powercube import ids
     from powercube.canbus import bus_settings, open_bus
     from rigcommon.heartbeat import Heartbeat
     from rigcommon.lcm_decode import Undecodable, decode
@@ -95,7 +96,7 @@ def main(argv=None) -> int:
         fail(f"cannot open LCM at {url}: {exc}", 4)
     can_cfg = bus_settings(args.can_interface, args.can_channel, args.can_bitrate)
     try:
-        bus = open_bus(PROGRAM, args.can_interface, args.can_channel, args.can_bitrate)
+        bus = open_bus(PROGRAM, args.can_interface, args.can_channel, args.can_bitrate, own_ids=ids.reply_ids())
     except SystemExit:
         raise
     except Exception as exc:

@@ -1,6 +1,6 @@
 """The CAN side of the simulator: emulated PowerCube modules on a python-can bus.
 
-    bus = powercube.canbus.open_bus("sim_arm", interface, channel)
+    bus = powercube.canbus.open_bus("sim_arm", interface, channel, own_ids=ids.reply_ids())
     modules = [EmulatedModule(j, watchdog_timeout=0.1) for j in rig.joints]
     mbus = ModuleBus(bus, modules, bitrate=1_000_000)   # bitrate=None: no bandwidth model
     mbus.start()                       # receive thread; or call mbus.poll(timeout) yourself
@@ -14,7 +14,8 @@
 
 Frames on a reply id (powercube.ids) are ignored: udp_multicast delivers
 every bus's own frames back to it, so the modules' replies come back here
-too. Every other frame is counted once: handled, malformed (by DecodeError
+(sim_arm opens its bus with their echoes dropped in the kernel, so only
+another module's replies get this far). Every other frame is counted once: handled, malformed (by DecodeError
 class), for a module id that is not here (`foreign_module`), or with an id
 that is neither a host nor a reply id (`foreign_id`). With `bitrate`, every
 frame occupies the modelled bus for `powercube.canbus.frame_bits(dlc) /

@@ -4,7 +4,9 @@ Interface, channel and bitrate come from flags, else python-can's own
 configuration (CAN_INTERFACE/CAN_CHANNEL/CAN_BITRATE, can.rc), else
 config/transport.yaml. A udp_multicast bus gets a 4 MiB receive buffer
 (python-can has no option for it; without it a fast burst loses a third
-of its frames, see ENVIRONMENT-NOTES.md) and needs the private namespace.
+of its frames, see ENVIRONMENT-NOTES.md) and needs the private namespace;
+given `own_ids`, the ids this process sends, it also gets a kernel filter
+that drops their echoes (powercube.echo_filter), as SocketCAN would.
 `frame_bits` is a frame's time on the wire, for bandwidth models.
 """
 from __future__ import annotations
@@ -15,6 +17,7 @@ import socket
 import can
 from can.interfaces.udp_multicast import UdpMulticastBus
 
+from powercube import echo_filter
 from rigcommon import config
 from rigcommon.netns import require_isolated
 
@@ -41,7 +44,7 @@ def bus_settings(interface: str | None = None, channel: str | None = None,
 
 
 def open_bus(program: str, interface: str | None = None, channel: str | None = None,
-             bitrate: int | None = None) -> can.BusABC:
+             bitrate: int | None = None, own_ids=()) -> can.BusABC:
     s = bus_settings(interface, channel, bitrate)
     if s["interface"] == "udp_multicast":
         require_isolated(program)
@@ -52,6 +55,8 @@ def open_bus(program: str, interface: str | None = None, channel: str | None = N
         kwargs["bitrate"] = s["bitrate"]
     bus = can.Bus(**kwargs)
     enlarge_receive_buffer(bus)
+    if own_ids:
+        echo_filter.attach(bus, own_ids)
     return bus
 
 

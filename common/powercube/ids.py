@@ -111,3 +111,13 @@ def span(kind: IdKind) -> str:
 
 HOST_IDS = ", ".join(span(k) for k in (IdKind.GET, IdKind.SET, IdKind.BROADCAST))   # for messages
 REPLY_IDS = span(IdKind.REPLY)
+
+
+def host_ids() -> list[int]:
+    """Every id a host sends on (set, get, broadcast)."""
+    return [i for i in STANDARD_IDS if is_host_id(i)]
+
+
+def reply_ids() -> list[int]:
+    """Every id a module replies on."""
+    return [i for i in STANDARD_IDS if is_reply_id(i)]
