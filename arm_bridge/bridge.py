@@ -40,6 +40,13 @@ MIN_WINDOW_FRACTION = 0.5      # a velocity estimate needs acks spanning this pa
 MODULE_STATE_MASK = 0x7FFFFFFF  # joint_status_t.module_state is int32; no state bit is that high
 MAX_TRAFFIC_FRAMES = 0x7FFF    # can_frame_t.n is int16: frames per CAN_TRAFFIC message
 METRICS_PERIOD_S = 1.0         # cycle rate and age percentile over this window
+# A module is silent after module_timeout_s *and* this many driving cycles in a row
+# without a reply from it: one cycle stalled by the host (this VM class stops the
+# whole guest for ~100 ms when both vCPUs are busy, the modules' side of the bus
+# with it) is not the modules' silence. At the configured rates the timeout spans
+# 10 (100 Hz) or 100 (1 kHz) cycles, so a module that really went quiet is not
+# judged later than before.
+SILENT_CYCLES = 3
 US = 1e6                       # µs per s (LCM utime)
 
 
@@ -86,6 +93,7 @@ class Bridge:
         self.current = [0.0] * self.n
         self.words = [0] * self.n
         self.last_reply = [0.0] * self.n
+        self.unanswered = [0] * self.n     # driving cycles in a row without a reply, per module
         # socket arrival time (epoch s) of the reply each published value came from
         self.t_q = [math.nan] * self.n
         self.t_qd = [math.nan] * self.n
@@ -163,6 +171,7 @@ class Bridge:
         # silence is counted from here: the start-up exchanges above wait up to
         # startup_timeout_s for each lost frame, which is not a module going quiet
         self.last_reply = [self.clock()] * self.n
+        self.unanswered = [0] * self.n
         self.boundary.latch(self.q)
         self.state, self.message = S.OK, "holding: no command yet"
         self.hb.state = rig.process_status_t.RUNNING
@@ -228,6 +237,7 @@ class Bridge:
         since the last exchange), then the modules' frames, the acks until
         `deadline` (monotonic s; default: ack_wait_fraction of a cycle from now),
         ARM_STATUS and its ages."""
+        started = self.clock()
         self._drain_lcm()
         self.driver.drain()
         self._take_replies(self.driver.take_late())
@@ -278,6 +288,7 @@ class Bridge:
                                          self.s.period * self.s.ack_wait_fraction)
             self._take_replies(list(zip(words, self.driver.arrival)))
         if driving:
+            self.unanswered = [0 if t >= started else u + 1 for t, u in zip(self.last_reply, self.unanswered)]
             self._check_faults(now, not_ok)
         self._publish_status()
         if now >= self._next_traffic:
@@ -358,7 +369,7 @@ class Bridge:
         problems = []
         for k, (mid, j) in enumerate(zip(self.ids, self.joints)):
             silent = now - self.last_reply[k]
-            if silence and silent > self.s.module_timeout_s:
+            if silence and silent > self.s.module_timeout_s and self.unanswered[k] >= SILENT_CYCLES:
                 problems.append(f"module {mid} ({j.name}) not answering for {1e3 * silent:.0f} ms")
             elif self.words[k] & c.ST_FAULT_MASK or not self.words[k] & c.ST_HOME_OK:
                 problems.append(f"module {mid} ({j.name}) state {c.describe_state(self.words[k])}")
@@ -403,6 +414,7 @@ class Bridge:
         self._discard_late()   # replies from before the reset describe the old state
         now = self.clock()
         self.last_reply = [now] * self.n
+        self.unanswered = [0] * self.n
         self.boundary.latch(self.q)
         self.command, self.command_time = None, None
         self.state, self.message = S.OK, "reset: holding until the next command"

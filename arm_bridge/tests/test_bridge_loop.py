@@ -194,6 +194,34 @@ def test_module_not_answering_faults():
         assert "module 2 (joint2) not answering" in s.message
 
 
+def test_one_stalled_cycle_is_not_the_modules_silence():
+    """The bridge itself off the CPU for 4× module_timeout_s inside one cycle,
+    between its exchange and the silence check (where the host stopping the
+    whole VM lands as often as anywhere): the modules answered that cycle and
+    the next, so no FAULT. Without the count of unanswered cycles the check saw
+    200 ms since the last reply and faulted."""
+    with Harness("vertical2", module_timeout_s=0.05) as h:
+        h.past_guard()
+        take, stalled = h.bridge._take_replies, []
+
+        def stalls_once(replies):
+            replies = list(replies)
+            not_ok = take(replies)
+            if not stalled and any(r is not None for r, _ in replies):
+                stalled.append(time.monotonic())
+                time.sleep(0.2)
+            return not_ok
+        h.bridge._take_replies = stalls_once
+        h.spin(0.5)
+        assert stalled
+        assert all(s.bridge_state != S.FAULT for s in h.statuses), [s.message for s in h.statuses][-3:]
+        # and a module that does go quiet still faults
+        with h.mbus.lock:
+            del h.mbus.modules[2]
+        s = h.wait_status(lambda s: s.bridge_state == S.FAULT)
+        assert "module 2 (joint2) not answering" in s.message
+
+
 def test_stale_values_are_flagged_before_the_module_fault():
     """A module that stops answering: its position ages on ARM_STATUS_AGE,
     ARM_STATUS turns STALE once the age passes max_value_age_s (never OK over
