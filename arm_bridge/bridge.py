@@ -41,9 +41,9 @@ MODULE_STATE_MASK = 0x7FFFFFFF  # joint_status_t.module_state is int32; no state
 MAX_TRAFFIC_FRAMES = 0x7FFF    # can_frame_t.n is int16: frames per CAN_TRAFFIC message
 METRICS_PERIOD_S = 1.0         # cycle rate and age percentile over this window
 # A module is silent after module_timeout_s *and* this many driving cycles in a row
-# without a reply from it: one cycle stalled by the host (this VM class stops the
-# whole guest for ~100 ms when both vCPUs are busy, the modules' side of the bus
-# with it) is not the modules' silence. At the configured rates the timeout spans
+# without a reply from it: one cycle in which the bridge itself was stopped (this
+# VM class's host takes a vCPU away for ~100 ms when both are busy) is not the
+# modules' silence. At the configured rates the timeout spans
 # 10 (100 Hz) or 100 (1 kHz) cycles, so a module that really went quiet is not
 # judged later than before.
 SILENT_CYCLES = 3
