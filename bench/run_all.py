@@ -112,11 +112,13 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
     ms, us, hz, x = "ms", "µs", "Hz", "×"
     return [
         Bench("KSOM servo step vs ibvs-global", [str(BUILD / "controller_cpp" / "controller_bench"), "--model", str(model)], [
-            Figure("ksom_ns", "ksom step (warm-started winner search)", "ns"),
-            Figure("ksom_exhaustive_ns", "ksom step (exhaustive winner search)", "ns"),
+            Figure("ksom_ns", "ksom step as configured (controller.yaml ksom.servo)", "ns"),
+            Figure("ksom_paper_ns", "ksom step, paper-literal (warm-started winner search)", "ns"),
+            Figure("ksom_exhaustive_ns", "ksom step, paper-literal (exhaustive winner search)", "ns"),
             Figure("ibvs_global_ns", "ibvs-global step (model LJ, pseudo-inverse)", "ns"),
             Figure("ibvs_local_ns", "ibvs-local step (fixed pseudo-inverse)", "ns"),
-            Figure("ratio_ibvs_global_over_ksom", "ibvs-global / ksom, same run", x, (">=", 10))]),
+            # issue 14: >= 5x must, >= 10x aim
+            Figure("ratio_ibvs_global_over_ksom", "ibvs-global / ksom as configured, same run", x, (">=", 5))]),
         Bench("ksom_train, 500,000 patterns, 7×7×7, one core",
               ["taskset", "-c", "0", str(BUILD / "controller_cpp" / "ksom_train"), "--out", str(scratch / "m.ksom"),
                "--quiet"],
