@@ -15,9 +15,9 @@ import os
 import socket
 
 import can
-from can.interfaces.udp_multicast import UdpMulticastBus
 
 from powercube import echo_filter
+from powercube.udp_socket import bus_socket
 from rigcommon import config
 from rigcommon.netns import require_isolated
 
@@ -62,26 +62,15 @@ def open_bus(program: str, interface: str | None = None, channel: str | None = N
 
 def enlarge_receive_buffer(bus, size: int = RECEIVE_BUFFER) -> int | None:
     """Set SO_RCVBUF of a udp_multicast bus's socket; returns the size the kernel
-    took (None for any other interface: their buffers are the driver's).
-
-    python-can has no option for the buffer, but `BusABC.fileno()` is public
-    and udp_multicast's is its socket's descriptor: a socket object is wrapped
-    around that descriptor only to set the option, and detached again (it must
-    not close the bus's descriptor)."""
-    if not isinstance(bus, UdpMulticastBus):
-        return None
-    fd = bus.fileno()
-    if fd < 0:
-        return None
-    sock = socket.socket(fileno=fd)
-    try:
+    took (None for any other interface: their buffers are the driver's)."""
+    with bus_socket(bus) as sock:
+        if sock is None:
+            return None
         try:
             sock.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, size)
         except OSError:  # not privileged: capped at net.core.rmem_max
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
         return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
-    finally:
-        sock.detach()
 
 
 def frame_bits(dlc: int) -> int:

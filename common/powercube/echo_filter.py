@@ -24,8 +24,9 @@ import socket
 import struct
 
 import can
-from can.interfaces.udp_multicast import UdpMulticastBus
 from can.interfaces.udp_multicast.utils import pack_message
+
+from powercube.udp_socket import bus_socket
 
 SO_ATTACH_FILTER = getattr(socket, "SO_ATTACH_FILTER", 26)
 UDP_HEADER = 8                    # a UDP socket's filter sees the datagram from its UDP header
@@ -128,14 +129,10 @@ def program(dropped_ids) -> list[tuple[int, int, int, int]]:
 def attach(bus: can.BusABC, dropped_ids) -> bool:
     """Attach the filter to a udp_multicast bus's socket; False for any other
     interface (their drivers do not echo a socket's own frames)."""
-    if not isinstance(bus, UdpMulticastBus) or bus.fileno() < 0:
-        return False
-    ins = program(dropped_ids)
-    filters = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *i) for i in ins))
-    fprog = struct.pack("HL", len(ins), ctypes.addressof(filters))
-    sock = socket.socket(fileno=bus.fileno())
-    try:
-        sock.setsockopt(socket.SOL_SOCKET, SO_ATTACH_FILTER, fprog)
-    finally:
-        sock.detach()
+    with bus_socket(bus) as sock:
+        if sock is None:
+            return False
+        ins = program(dropped_ids)
+        filters = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *i) for i in ins))
+        sock.setsockopt(socket.SOL_SOCKET, SO_ATTACH_FILTER, struct.pack("HL", len(ins), ctypes.addressof(filters)))
     return True
