@@ -5,9 +5,9 @@ beyond the time it needs to stop; the bridge brakes it from extrapolated data
 (age + one cycle) and holds it with its wall inside joint_limit_margin_deg, so
 no module ever reports BEYOND_SOFT and the bridge never faults."""
 import math
-import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -16,7 +16,8 @@ from powercube import codec as c
 from rig_processes import Bus, started, wait_accepting
 from rigcommon.config import load_rig, process_config
 
-BUSY = "import time\nend = time.monotonic() + 60\nwhile time.monotonic() < end:\n    pass\n"
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+from busy_core import one_core_busy  # noqa: E402
 
 
 def publish_torque(bus: Bus, torque, seq):
@@ -33,18 +34,15 @@ def test_torque_mode_stops_inside_the_margin_under_load(tmp_path, fault_row):
     margin = math.radians(process_config("bridge", "vertical2")["joint_limit_margin_deg"])
     push = -2.0          # N·m outwards on joint 2 (towards min_deg), 40 % of k_t·max_current, gravity on top
     bus = Bus(keep=("ARM_STATUS",))
-    busy = subprocess.Popen([sys.executable, "-c", BUSY])       # one core kept busy, ended by PID below
-    try:
-        with started(["sim_arm", "arm_bridge"], "vertical2", tmp_path, bus):
-            wait_accepting(bus)
-            seq, end = 0, time.monotonic() + 4.0
-            while time.monotonic() < end:
-                publish_torque(bus, [0.0, push], seq)
-                seq += 1
-                bus.spin(0.01)
-    finally:
-        busy.kill()
-        busy.wait()
+    # One core kept busy, ended by PID on exit; not a second one when a busy CI rehearsal already has it.
+    with one_core_busy(seconds=60) as (busy_before, added), \
+            started(["sim_arm", "arm_bridge"], "vertical2", tmp_path, bus):
+        wait_accepting(bus)
+        seq, end = 0, time.monotonic() + 4.0
+        while time.monotonic() < end:
+            publish_torque(bus, [0.0, push], seq)
+            seq += 1
+            bus.spin(0.01)
     statuses = [s for s in bus.kept["ARM_STATUS"] if s.command_mode == rig.joint_command_t.TORQUE]
     q2 = np.array([s.position[1] for s in statuses])
     words = [s.module_state[1] for s in statuses]
@@ -58,8 +56,8 @@ def test_torque_mode_stops_inside_the_margin_under_load(tmp_path, fault_row):
     reached_margin = lowest < joint.min + margin + math.radians(0.5)
     ok = bool(q2.size) and beyond == 0 and faults == 0 and inside > 0 and reached_margin
     fault_row("torque mode driven into a joint limit, one core busy",
-              f"vertical2 joint 2 pushed outwards at {-push} N·m (plus gravity) for 4 s, a Python busy loop "
-              "on one core", "the bridge brakes from extrapolated data and holds the joint inside its "
+              f"vertical2 joint 2 pushed outwards at {-push} N·m (plus gravity) for 4 s, one core busy "
+              f"({'a Python busy loop' if added else 'already'}: {busy_before:.1f} CPUs busy before)", "the bridge brakes from extrapolated data and holds the joint inside its "
               "margin: no BEYOND_SOFT, no FAULT",
               f"closest {math.degrees(inside):.2f}° to the soft limit (margin "
               f"{math.degrees(margin):.0f}°); BEYOND_SOFT in {beyond} statuses; FAULT in {faults}", ok)
