@@ -13,7 +13,10 @@ Each rig runs one `rig run` task; the figures come from the logger's record:
   starts when the logger received the image, i.e. tracker + controller + two
   LCM hops, the part a real camera's driver would not add to.
 * real-time factor and frames per second: sim_arm's PROCESS_STATUS metrics.
-* 2-DOF loop: ARM_STATUS `utime` steps (the bridge stamps each cycle).
+* 2-DOF loop: two periods. The commands' (the motion frames to module 1 in the
+  run's CAN log): when the loop acts on the arm. ARM_STATUS `utime` steps: the
+  bridge stamps each status when it publishes it, after the cycle's acks, so
+  its period error is the command's plus the spread of the ack latency.
 * camera rates: image messages in the logger's record per second of the
   scored windows (what a user gets; not the simulator's own fps counter,
   which counted frames rendered, including those that reached no one);
@@ -37,6 +40,8 @@ from pathlib import Path
 import numpy as np
 
 import rig
+from powercube import codec as c
+from powercube import ids
 from rigcommon.config import REPO_ROOT, load_rig
 from rigcommon.netns import require_isolated
 from rigtools.logs.logfile import resolve_log
@@ -112,13 +117,34 @@ def powercube7_figures(log: Path) -> dict:
     return out
 
 
+def period_errors(stamps_s, period_ms: float = 1.0) -> np.ndarray:
+    """|step - period| in ms between consecutive stamps (s), past the first tenth (start-up)."""
+    steps = np.diff(np.asarray(stamps_s, dtype=float)) * 1e3
+    return np.abs(steps[len(steps) // 10:] - period_ms)
+
+
+def motion_frame_times(can_log: Path, module: int = 1) -> list[float]:
+    """Send times (s) of the motion commands to one module, from the run's CAN log (a frame on
+    its host→module id whose first byte is SetMotion, 0x0B): when the loop acts on the arm."""
+    host_id = f"{ids.ID_SET + module:03X}#{c.CMD_SET_MOTION:02X}"
+    times = []
+    with can_log.open() as f:
+        for line in f:
+            fields = line.split()
+            if len(fields) >= 3 and fields[2].startswith(host_id):
+                times.append(float(fields[0].strip("()")))
+    return times
+
+
 def vertical2_figures(log: Path) -> dict:
-    stamps = [rig.joint_status_t.decode(e.data).utime for e in read_log(log, "^ARM_STATUS$")]
-    steps = np.diff(np.array(stamps, dtype=float)) / 1e3            # ms
-    steps = steps[len(steps) // 10:]                               # past the start-up
-    err = np.abs(steps - 1.0)
-    return {"loop_hz": float(1e3 / np.mean(steps)), "loop_period_error_ms_p50": pct(err, 50),
-            "loop_period_error_ms_p99": pct(err, 99), "loop_cycles": float(len(steps))}
+    stamps = [rig.joint_status_t.decode(e.data).utime / 1e6 for e in read_log(log, "^ARM_STATUS$")]
+    status_err = period_errors(stamps)
+    command_err = period_errors(motion_frame_times(log.parent / "can.log"))
+    steps = np.diff(stamps)[len(stamps) // 10:]
+    return {"loop_hz": float(1.0 / np.mean(steps)),
+            "loop_period_error_ms_p50": pct(status_err, 50), "loop_period_error_ms_p99": pct(status_err, 99),
+            "command_period_error_ms_p50": pct(command_err, 50),
+            "command_period_error_ms_p99": pct(command_err, 99), "loop_cycles": float(len(status_err))}
 
 
 def measure(names, d: Path) -> dict:

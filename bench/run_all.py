@@ -104,8 +104,10 @@ def rig_bench(condition: str, extra: list[str]) -> Bench:
                hz, (">=", 45.0), "frames the render worker drops"),
         Figure("vertical2_position_age_ms_p99", "ARM_STATUS position age p99 (2-DOF, 1 kHz)", ms, ("<=", 3.0), sched),
         Figure("vertical2_loop_hz", "2-DOF torque loop through bridge, CAN, simulator (1 kHz asked)", hz),
-        Figure("vertical2_loop_period_error_ms_p99", "2-DOF loop period error, p99", ms,
-               ("<=", 0.5 if not extra else 1.0), sched)])
+        Figure("vertical2_command_period_error_ms_p99", "2-DOF loop period error, p99: its motion commands (CAN log)",
+               ms, ("<=", 0.5 if not extra else 1.0), sched),
+        Figure("vertical2_loop_period_error_ms_p99", "2-DOF loop period error, p99: ARM_STATUS stamps (after the acks)",
+               ms, ("<=", 0.5 if not extra else 1.0), sched + "; plus the ack latency's spread")])
 
 
 def benches(model: Path, scratch: Path) -> list[Bench]:
