@@ -18,6 +18,10 @@ powercube7:
   # Feed-forward of the target's image velocity: θ̇ = ΣhA (u̇_t + Kp e) (`--no-feed-forward`: off).
   feed_forward: true
   feed_forward_smoothing: 0.3    # low-pass factor of the u̇_t estimate per feature message (1 = raw)
+  # A target image speed above this (|Δu_t| / Δt between two feature messages, px/s) is a jump to a new
+  # set point (the scenario's next task): nothing fed forward (a step's derivative is an impulse: 0.3 ×
+  # ~3000 px/s for a 100 px jump), and the law's integral restarts. The tasks move the target at ≤ 20 px/s.
+  set_point_jump_px_s: 100
   # Features whose newest source image is older than this, relative to the
   # VISION_FEATURES utime, or that are invalid/unpaired: zero velocity.
   stale_after_s: 0.5
@@ -38,20 +42,25 @@ powercube7:
     # (`rig run --ksom-paper`). Only the map, the features and the measured
     # joints enter the law; no model Jacobian, no per-step pseudo-inverse.
     servo:
-      # s⁻¹, held by the delay compensation below: the line 1.3 mm in the rig against 2.0 mm at 3 s⁻¹.
+      # s⁻¹, held by the delay compensation below. make run, 2026-12-16, line / ellipse: 0.35 / 0.39 mm at 6,
+      # 0.67 / 0.52 mm at 3 (K_i 9 as below: underdamped at kp 3).
       kp: 6.0
       # Ā(u) blended over the k nearest nodes by |u − w_γ| (false: winner's ΣhA).
       continuous: true
       neighbours: 8              # k
       rho: 0.5                   # kernel width, × the median spacing of lattice-neighbour centres
       # K_n, s⁻¹: pull towards the coarse move θ_map(u) in the map's null space (0: off; needs ARM_STATUS).
-      # Line 1.3 mm in the rig with it, 2.0 mm without (kp 6, delay compensated, feed-forward).
+      # make run, 2026-12-16: line / ellipse 0.35 / 0.39 mm with it, 0.66 / 0.68 mm without.
       null_gain: 3.0
       null_rank: 3               # rank of Ā_γ whose complement is the null space (LJ has rank 3)
       null_corrections: 2        # leak corrections of the blended projector (0: plain blend)
-      integral_gain: 1.0         # K_i, s⁻²: integral of the image error (0: off) ...
+      # K_i, s⁻²: integral of the image error (0: off), 9 = kp²/4: the PI loop's poles critically damped at
+      # -3 s⁻¹ (s² + kp s + K_i). Measured in the rig (make run, 2026-12-16): line / ellipse 0.63 / 0.78 mm
+      # at 1, 0.49 / 0.56 at 3, 0.35 / 0.39 at 9 (the map's inverse error leaves a velocity-proportional
+      # lag that the integral takes up in ~kp/K_i s) ...
+      integral_gain: 9.0
       integral_leak_s: 10        # ... leaking with this time constant (0: no leak) ...
-      integral_limit: 5          # ... and clamped to ± this, px·s
+      integral_limit: 2          # ... and clamped to ± this, px·s (× K_i: at most 18 px/s, the tasks' image speed)
       # Predict the ~40 ms old features to the time of the latest ARM_STATUS: the tip by Ḡ(θ − θ_image)
       # (Ḡ, the map's own Ā⁺; θ_image from the ARM_STATUS history), the target by its fed-forward velocity.
       delay_compensation: true

@@ -7,7 +7,8 @@
 // current joints. Every task starts at the rig's home pose and first
 // approaches its start point for 10 s with the same law (as the rig's
 // scenario does), then runs. Scores: line/ellipse r.m.s. of |tip − target| (mm)
-// after the first 10 % of the task; positioning r.m.s. of the true pixel
+// over the whole task, as the rig scores it (until 2026-12-16 after its first
+// 10 %, which hid the start transient that dominates the rig's figure); positioning r.m.s. of the true pixel
 // error (norm over the four stereo coordinates, no noise) over the last 1 s of
 // 30 s; joint-3 travel over the task.
 //
@@ -158,7 +159,7 @@ struct Runner {
     Score s;
     s.j3_travel = r.travel[2];
     double sum = 0;
-    size_t first = task.group == "positioning" ? r.error_px.size() - size_t(1 / kDt) : r.error_mm.size() / 10;
+    const size_t first = task.group == "positioning" ? r.error_px.size() - size_t(1 / kDt) : 0;
     for (size_t i = first; i < r.error_px.size(); ++i) {
       const double e = task.group == "positioning" ? r.error_px[i] : r.error_mm[i];
       sum += e * e;
@@ -248,19 +249,19 @@ int main(int argc, char** argv) {
       {"remedies + ff, kp 6", false, true, remedies, false, 6},
       {"ibvs-global-ff (model, reference)", true, true, {}},
   };
-  if (sweep) {  // one change at a time from the configured law
+  if (sweep) {  // one change at a time from the configured law (its options and its gain)
     const KsomServoOptions base = settings.servo;
     auto add = [&](const std::string& what, const std::function<void(KsomServoOptions&)>& change) {
       KsomServoOptions o = base;
       change(o);
-      laws.push_back({"sweep: " + what, false, true, o});
+      laws.push_back({"sweep: " + what, false, true, o, false, settings.ksom_kp});
     };
     for (double kn : {1.0, 10.0}) add("K_n = " + fmt(kn, false), [kn](KsomServoOptions& o) { o.null_gain = kn; });
     for (int k : {8, 32}) add("k = " + std::to_string(k), [k](KsomServoOptions& o) { o.neighbours = k; });
     for (double r : {0.25, 1.0}) add("rho = " + fmt(r, false), [r](KsomServoOptions& o) { o.rho = r; });
     add("null_rank = 4", [](KsomServoOptions& o) { o.null_rank = 4; });
     for (int c : {0, 2}) add(std::to_string(c) + " leak corrections", [c](KsomServoOptions& o) { o.null_corrections = c; });
-    for (double ki : {0.3, 3.0}) add("K_i = " + fmt(ki, false), [ki](KsomServoOptions& o) { o.integral_gain = ki; });
+    for (double ki : {0.3, 3.0, 6.0, 9.0}) add("K_i = " + fmt(ki, false), [ki](KsomServoOptions& o) { o.integral_gain = ki; });
     add("integral without leak", [](KsomServoOptions& o) { o.integral_leak_s = 0; });
   }
 

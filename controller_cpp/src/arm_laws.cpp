@@ -80,9 +80,11 @@ ArmStep IbvsLaw::step(const ArmSample& x) {
 }
 
 const Vec4& TargetVelocity::update(const Vec4& u_t, std::int64_t utime) {
+  jumped_ = false;
   if (have_previous_ && utime > previous_utime_) {
     const Vec4 raw = (u_t - previous_) / ((utime - previous_utime_) * 1e-6);
-    velocity_ = smoothing_ * raw + (1 - smoothing_) * velocity_;
+    jumped_ = raw.norm() > jump_px_s_;
+    velocity_ = jumped_ ? Vec4::Zero() : Vec4(smoothing_ * raw + (1 - smoothing_) * velocity_);
   }
   have_previous_ = true;
   previous_ = u_t;

@@ -64,7 +64,7 @@ ArmController::ArmController(const rig::Rig& rig, const ArmSettings& settings, s
       law_name_(name(settings.law)),
       joints_(command_joints(rig, "powercube7", kArmServoed)),
       law_(make_arm_law(rig, settings, std::move(model))),
-      target_velocity_(settings.feed_forward_smoothing),
+      target_velocity_(settings.feed_forward_smoothing, settings.set_point_jump_px_s),
       target_memory_(settings.target_memory_s),
       ksom_(dynamic_cast<const KsomLaw*>(law_.get())) {}
 
@@ -128,6 +128,7 @@ ControllerOutput ArmController::on_features(const rig::vision_features_t& featur
 
 ArmStep ArmController::servo(const rig::vision_features_t& f, const Vec4& u_c, const Vec4& u_t) {
   const Vec4& velocity = target_velocity_.update(u_t, f.utime);
+  if (target_velocity_.jumped()) law_->hold();   // a new set point: the integral of the old one is void
   Vec6 q;
   if (status_) q = Eigen::Map<const Vec6>(status_->position.data());
   std::int64_t image_utime = 0;   // the stereo pair's mean source time

@@ -113,6 +113,8 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   a.kp_paper = get<double>(s, "kp_paper", w);
   a.feed_forward = get<bool>(s, "feed_forward", w);
   a.feed_forward_smoothing = get<double>(s, "feed_forward_smoothing", w);
+  a.set_point_jump_px_s = get<double>(s, "set_point_jump_px_s", w);
+  if (a.set_point_jump_px_s <= 0) fail(w + ".set_point_jump_px_s", "must be > 0");
   a.stale_after_s = get<double>(s, "stale_after_s", w);
   a.status_stale_after_s = get<double>(s, "status_stale_after_s", w);
   a.target_memory_s = get<double>(s, "target_memory_s", w);

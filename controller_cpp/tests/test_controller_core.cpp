@@ -237,6 +237,33 @@ TEST(ArmController, FeedForwardUsesTheTargetImageVelocity) {
   EXPECT_LT((a.forward.image_jacobian(a.home) * qdot - (vel + 0.1 * vel)).norm(), 1e-6 * vel.norm());
 }
 
+TEST(ArmController, ATargetJumpIsANewSetPointNotAVelocity) {
+  Arm a;
+  ArmSettings s = a.with(ArmLawKind::ibvs_global, 1.0);
+  s.feed_forward = true;
+  s.feed_forward_smoothing = 1.0;
+  s.set_point_jump_px_s = 100;
+  ArmController c(a.rig, s);
+  c.on_status(arm_status(1000000, a.home, 7));
+  const Vec4 ee = a.forward(a.home);
+  const Mat46 lj = a.forward.image_jacobian(a.home);
+  const Vec4 jump = lj * Vec6::Constant(0.1);     // inside LJ's range (rank 3 of 4); tens of px in 33 ms
+  ASSERT_GT(jump.norm() / 0.033, 10 * s.set_point_jump_px_s);
+  c.on_features(features(1000000, 1, ee, ee));
+  ControllerOutput o = c.on_features(features(1033000, 2, ee, ee + jump));
+  Vec6 qdot;
+  for (int i = 0; i < 6; ++i) qdot[i] = o.command.value[i];
+  // θ̇ = (LJ)⁺ kp e alone (kp 1): the jump is not fed forward.
+  EXPECT_LT((lj * qdot - jump).norm(), 1e-6 * jump.norm());
+  // and the next, slower step is fed forward again
+  const Vec4 step = lj * Vec6::Constant(0.001);   // a few px/s
+  o = c.on_features(features(1066000, 3, ee, ee + jump + step));
+  for (int i = 0; i < 6; ++i) qdot[i] = o.command.value[i];
+  const Vec4 v = step / 0.033;
+  ASSERT_LT(v.norm(), s.set_point_jump_px_s);
+  EXPECT_LT((lj * qdot - (v + jump + step)).norm(), 1e-6 * v.norm());
+}
+
 // ------------------------------------------------------------------ 2-DOF
 
 struct Planar {

@@ -117,13 +117,17 @@ class IbvsLaw final : public ArmLaw {
 // per message with `smoothing` (1 = raw): the feed-forward u̇_t.
 class TargetVelocity {
  public:
-  explicit TargetVelocity(double smoothing) : smoothing_(smoothing) {}
+  // A target faster than `jump_px_s` between two feature messages jumped to a
+  // new set point: no velocity to feed forward (the derivative of a step is an
+  // impulse), and jumped() says so until the next update.
+  TargetVelocity(double smoothing, double jump_px_s) : smoothing_(smoothing), jump_px_s_(jump_px_s) {}
   const Vec4& update(const Vec4& u_t, std::int64_t utime);
+  bool jumped() const { return jumped_; }
   void reset();
 
  private:
-  double smoothing_;
-  bool have_previous_ = false;
+  double smoothing_, jump_px_s_;
+  bool have_previous_ = false, jumped_ = false;
   Vec4 previous_ = Vec4::Zero(), velocity_ = Vec4::Zero();
   std::int64_t previous_utime_ = 0;
 };

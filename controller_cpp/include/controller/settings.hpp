@@ -18,6 +18,7 @@ struct ArmSettings {           // powercube7
   double ksom_kp = 0;                    // s⁻¹, the configured ksom law's gain (ksom.servo.kp; kp: --ksom-paper)
   bool feed_forward = false;
   double feed_forward_smoothing = 0;
+  double set_point_jump_px_s = 0;        // a target image speed above this is a jump to a new set point
   double stale_after_s = 0, status_stale_after_s = 0;
   double target_memory_s = 0;         // a camera's last target sighting stands in for this long
   Vec6 velocity_limit = Vec6::Zero();    // rad/s, joints 1-6
