@@ -99,6 +99,19 @@ def test_scenario_runs_against_a_rig_that_is_up(tmp_path):
     assert r["task"] == "positioning" and r["law"] == "ibvs-global" and r["final_error_px"] <= 0.5, r
 
 
+def test_scenario_stops_and_fails_when_the_bridge_is_in_fault(tmp_path, rig_up):
+    proc = rig_up(tmp_path)
+    sim = next(pid for pid, args in children(proc.pid).items() if "sim_arm" in args)
+    os.kill(sim, signal.SIGSTOP)          # the modules fall silent: the bridge FAULTs after module_timeout_s
+    time.sleep(0.5)
+    os.kill(sim, signal.SIGCONT)
+    out = subprocess.run([RIG, "scenario", "--rig", "powercube7", "--law", "ibvs-global", "--task", "all",
+                          "--json", str(tmp_path / "results.json")], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 1, out.stdout[-2000:] + out.stderr[-2000:]
+    assert "arm_bridge: FAULT" in out.stderr and "stopped after 0 of 3 task(s)" in out.stderr, out.stderr
+    assert json.loads((tmp_path / "results.json").read_text()) == []
+
+
 def test_a_second_rig_on_the_machine_is_refused_while_the_first_runs(tmp_path):
     second, first_pid = while_up(tmp_path / "first", [RIG, "run", "--rig", "powercube7", "--law", "ibvs-global",
                                                       "--task", "positioning", "--runs-dir", str(tmp_path / "second")],

@@ -230,21 +230,55 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", help="write the results here")
 
 
+class BridgeFault(RuntimeError):
+    """arm_bridge says FAULT: the modules are halted, no task can be scored."""
+
+
+class BridgeWatch:
+    """`rig scenario`'s check on a rig it did not start: arm_bridge's PROCESS_STATUS
+    message starts with "FAULT" while the bridge is faulted (the launcher's
+    `rig run` has its own check)."""
+
+    def __init__(self, lc: lcm.LCM):
+        self.fault: str | None = None
+        lc.subscribe(channel("process_status"), self._on_status)
+
+    def _on_status(self, _ch, data):
+        try:
+            msg = rig.process_status_t.decode(data)
+        except Exception:
+            return
+        if msg.name == "arm_bridge":
+            self.fault = msg.message if msg.message.startswith("FAULT") else None
+
+    def check(self) -> None:
+        if self.fault is not None:
+            raise BridgeFault(self.fault)
+
+
 def run(args) -> int:
     url = lcm_url(args.lcm_url)
     if url.startswith("udpm://"):
         require_isolated("rig scenario")
     from .results import print_results
     lc = lcm.LCM(url)
+    watch = BridgeWatch(lc)
     scenario = Scenario(lc, args.rig, args.law, progress=progress_printer())
     names = TASKS[args.rig] if args.task == "all" else [args.task]
-    results = [scenario.run_task(make_task(args.rig, n, scenario.rig.tasks)) for n in names]
+    results, status = [], 0
+    try:
+        for n in names:
+            results.append(scenario.run_task(make_task(args.rig, n, scenario.rig.tasks), watch.check))
+    except BridgeFault as fault:
+        print(f"\nrig scenario: arm_bridge: {fault}\nrig scenario: stopped after {len(results)} of "
+              f"{len(names)} task(s); those are reported", file=sys.stderr)
+        status = 1
     print()
     print_results(results, scenario.rig)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1)
-    return 0
+    return status
 
 
 def progress_printer(period: float = 1.0):
