@@ -80,27 +80,36 @@ def best(entries: dict, labels, task: str, key: str):
     return min(values) if values else (None, None)
 
 
+# Issue 14's table: per figure what it must reach and what it aims at.
+KSOM_GOALS = {"min-norm": {"positioning": (0.05, 0.02), "line": (0.7, 0.35), "ellipse": (0.68, 0.3)},
+              "weighted": {"positioning": (0.05, 0.02), "line": (1.3, 0.6), "ellipse": (0.62, 0.3)}}
+JOINT3_REDUCTION = 10.0     # the weighted map's joint-3 travel at least this many times smaller
+
+
 def goals_table(entries: dict, travel: dict, why: dict[str, str]) -> list[str]:
     rows = ["| goal | measured | result | what limits it |", "|---|---|---|---|"]
 
-    def row(text, value, label, bound, limit):
-        ok = None if value is None else value <= bound
+    def row(text, value, label, must, aim, limit):
+        ok = None if value is None else value <= must
         shown = "—" if value is None else f"{value:.3f} ({label})"
-        rows.append(f"| {text} | {shown} | {verdict(ok)} | {limit if ok is False else ''} |")
+        result = verdict(ok) if not ok else f"met, aim {'met' if value <= aim else 'missed'}"
+        rows.append(f"| {text} | {shown} | {result} | {limit if ok is False else ''} |")
 
-    for w, line_goal in (("min-norm", 0.35), ("weighted", 0.6)):
+    for w, goals in KSOM_GOALS.items():
         labels = [f"ksom-{w}", f"ksom-paper-{w}"]
-        row(f"positioning final error ≤ 0.05 px, ksom {w}", *best(entries, labels, "positioning", "final_error_px"),
-            0.05, why["positioning"])
-        row(f"line r.m.s. ≤ {line_goal} mm, ksom {w}", *best(entries, labels, "line", "rms_error_mm"), line_goal,
-            why["tracking"])
-        row(f"ellipse r.m.s. ≤ 0.3 mm, ksom {w}", *best(entries, labels, "ellipse", "rms_error_mm"), 0.3,
-            why["tracking"])
+        for task, key, unit, limit in (("positioning", "final_error_px", "px", why["positioning"]),
+                                       ("line", "rms_error_mm", "mm", why["tracking"]),
+                                       ("ellipse", "rms_error_mm", "mm", why["tracking"])):
+            must, aim = goals[task]
+            figure = "final error" if task == "positioning" else "r.m.s."
+            row(f"{task} {figure} ≤ {must} {unit} (aim ≤ {aim}), ksom {w}", *best(entries, labels, task, key),
+                must, aim, limit)
     for task in ("line", "ellipse"):
         a, b = travel.get("ksom-min-norm", {}).get(task), travel.get("ksom-weighted", {}).get(task)
-        ok = None if a is None or b is None else b < a
-        shown = "—" if ok is None else f"{a:.3f} → {b:.3f} rad"
-        rows.append(f"| joint-3 travel reduced by the weighted map, {task} | {shown} | {verdict(ok)} | |")
+        ok = None if a is None or b is None else b * JOINT3_REDUCTION <= a
+        shown = "—" if ok is None else f"{a:.3f} → {b:.3f} rad ({a / b:.0f}× smaller)" if b else f"{a:.3f} → 0 rad"
+        rows.append(f"| joint-3 travel ≥ {JOINT3_REDUCTION:.0f}× smaller with the weighted map, {task} | {shown} | "
+                    f"{verdict(ok)} | |")
     crossed = [f"{e['label']}/{r['task']}" for e in entries.values() for r in e["results"]
                if (r.get("min_joint_limit_margin_rad") or 0) <= 0 or (r.get("max_joint_speed_ratio") or 0) > 1]
     runs = sum(len(e["results"]) for e in entries.values())
