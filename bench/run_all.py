@@ -194,7 +194,8 @@ def fmt(v: float) -> str:
 
 def report(results: list[Bench], repeats: int, started: datetime, took: float, load: str) -> str:
     out = ["# Benchmark results", "",
-           "Written by `make bench` (`bench/run_all.py`); do not edit by hand — rerun it.", "",
+           "Written by `make bench` (`bench/run_all.py`); do not edit by hand — rerun it. One-off studies "
+           "measured by hand (A/B comparisons, probes) are in `bench/STUDIES.md`.", "",
            f"* date: {started:%Y-%m-%d %H:%M} UTC, {took / 60:.1f} min",
            f"* machine: {machine()}",
            f"* load average before the run: {load}",
