@@ -8,7 +8,7 @@ import subprocess
 
 import pytest
 
-from rigcommon.config import REPO_ROOT, config_hash
+from rigcommon.config import REPO_ROOT, replayed_config_hash
 from rigtools.models import ensure_model
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
@@ -19,8 +19,9 @@ META = REPO_ROOT / "tests" / "fixtures" / "replay_powercube7.json"
 @pytest.fixture(scope="module")
 def log(tmp_path_factory):
     assert FIXTURE.stat().st_size <= 3e6
-    assert json.loads(META.read_text())["config_hash"] == config_hash("powercube7"), \
-        "config changed since the fixture was recorded: re-run tools/record_replay_fixture.py"
+    # the rig, controller.yaml and vision.yaml: a changed gain changes the recorded outputs
+    assert json.loads(META.read_text())["config_hash"] == replayed_config_hash("powercube7"), \
+        "config changed since the fixture was recorded: re-run tools/isolate .venv/bin/python tools/record_replay_fixture.py"
     path = tmp_path_factory.mktemp("replay") / "fixture.lcmlog"
     with gzip.open(FIXTURE, "rb") as src, open(path, "wb") as dst:
         shutil.copyfileobj(src, dst)

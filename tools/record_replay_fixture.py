@@ -17,7 +17,7 @@ from pathlib import Path
 import lcm
 
 import rig
-from rigcommon.config import REPO_ROOT, config_hash
+from rigcommon.config import REPO_ROOT, replayed_config_hash
 from rigtools.messages import read_log
 
 OUT = REPO_ROOT / "tests" / "fixtures" / "replay_powercube7.lcmlog.gz"
@@ -50,7 +50,7 @@ def main() -> int:
         with open(cut, "rb") as src, gzip.open(OUT, "wb", compresslevel=9) as dst:
             shutil.copyfileobj(src, dst)
     OUT.with_suffix("").with_suffix(".json").write_text(json.dumps(
-        {"recorded_by": "tools/record_replay_fixture.py", "config_hash": config_hash("powercube7"),
+        {"recorded_by": "tools/record_replay_fixture.py", "config_hash": replayed_config_hash("powercube7"),
          "events": len(events)}, indent=1))
     print(f"wrote {OUT.relative_to(REPO_ROOT)} ({OUT.stat().st_size / 1e6:.2f} MB, {len(events)} events)")
     return 0

@@ -82,6 +82,14 @@ def config_hash(rig: str | os.PathLike) -> str:
     return f"{fnv1a64(rig_file(rig).read_bytes()):016x}"
 
 
+def replayed_config_hash(rig: str | os.PathLike) -> str:
+    """The rig file with the settings of the processes `rig replay` re-runs (the controller and
+    vision_proc): a recorded fixture is void when any of them changes."""
+    data = rig_file(rig).read_bytes() + b"".join((config_dir() / f).read_bytes()
+                                                 for f in ("controller.yaml", "vision.yaml"))
+    return f"{fnv1a64(data):016x}"
+
+
 def transport() -> dict[str, Any]:
     path = config_dir() / "transport.yaml"
     try:
