@@ -6,13 +6,16 @@
 // 30 Hz, 40 ms late, N(0, 0.03²) px noise per coordinate; the law gets the
 // current joints. Every task starts at the rig's home pose and first
 // approaches its start point for 10 s with the same law (as the rig's
-// scenario does), then runs. Scores: line/ellipse r.m.s. of |tip − target| (mm)
+// scenario does: the target steps there), then runs. --approach-speed V
+// moves the target there on a straight line at V m/s instead, then holds it
+// for 10 s (an ablation: it separates the map's accuracy from the approach). Scores: line/ellipse r.m.s. of |tip − target| (mm)
 // over the whole task, as the rig scores it (until 2026-12-16 after its first
 // 10 %, which hid the start transient that dominates the rig's figure); positioning r.m.s. of the true pixel
 // error (norm over the four stereo coordinates, no noise) over the last 1 s of
 // 30 s; joint-3 travel over the task.
 //
-// usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--laws TEXT] [--sweep] [--diagnose DIR] [--quiet] [--verbose]
+// usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--laws TEXT] [--sweep] [--approach-speed V]
+//                        [--diagnose DIR] [--quiet] [--verbose]
 //   --laws TEXT   only the laws whose name contains TEXT (and the model reference)
 //   --verbose     one line per law, map, seed and task on stderr (with the approach's final error)
 //   --sweep       also the ablations of the continuous map and the null-space pull
@@ -112,6 +115,7 @@ struct Runner {
   double kp;
   double servo_sigma;
   KsomLearning learning;
+  double approach_speed = 0;   // m/s; 0: the target steps to the start (the rig's scenario)
 
   // The approach from home, then the task; returns the task's run.
   ServoRun run(const KsomModel& m, const KsomServoMap& map, const Law& law, const Task& task,
@@ -147,8 +151,14 @@ struct Runner {
     };
     PlantOptions plant{kDelay, kNoise, noise_seed};
     const Eigen::Vector3d start = task.start;
-    const ServoRun approach = run_servo(fwd, rig.powercube7.home.head<6>(), [start](double) { return start; },
-                                        velocity(false), kDt, int(kApproach / kDt), plant);
+    const Vec6 home = rig.powercube7.home.head<6>();
+    const Eigen::Vector3d from = tip_position(rig.powercube7, home);
+    const double ramp_s = approach_speed > 0 ? (start - from).norm() / approach_speed : 0;
+    auto ramp = [start, from, ramp_s](double t) -> Eigen::Vector3d {
+      return ramp_s > 0 ? Eigen::Vector3d(from + (start - from) * std::min(1.0, t / ramp_s)) : start;
+    };
+    const ServoRun approach = run_servo(fwd, home, ramp, velocity(ramp_s > 0 && law.feed_forward), kDt,
+                                        int((ramp_s + kApproach) / kDt), plant);
     plant.seed += 1000;
     if (approach_px) *approach_px = approach.error_px.back();
     return run_servo(fwd, approach.q_final, task.target, velocity(law.feed_forward && task.group != "positioning"), kDt,
@@ -185,7 +195,7 @@ std::string fmt(double v, bool px) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir, laws_opt;
+  std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir, laws_opt, approach_opt;
   bool sweep = false, quiet = false, verbose = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -194,9 +204,10 @@ int main(int argc, char** argv) {
     else if (a == "--verbose") verbose = true;
     else if (!take_option(argc, argv, i, "--seeds", &seeds_opt) && !take_option(argc, argv, i, "--patterns", &patterns_opt) &&
              !take_option(argc, argv, i, "--kp", &kp_opt) && !take_option(argc, argv, i, "--diagnose", &diagnose_dir) &&
-             !take_option(argc, argv, i, "--laws", &laws_opt)) {
-      std::fprintf(stderr, "usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--laws TEXT] [--sweep] [--diagnose DIR] "
-                           "[--quiet] [--verbose]\n");
+             !take_option(argc, argv, i, "--laws", &laws_opt) &&
+             !take_option(argc, argv, i, "--approach-speed", &approach_opt)) {
+      std::fprintf(stderr, "usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--laws TEXT] [--sweep] "
+                           "[--approach-speed V] [--diagnose DIR] [--quiet] [--verbose]\n");
       return 2;
     }
   }
@@ -206,8 +217,13 @@ int main(int argc, char** argv) {
   const int seeds = int(parse_integer(seeds_opt, "--seeds"));
   const double kp = kp_opt.empty() ? settings.kp : parse_numbers(kp_opt, "--kp").at(0);
   const std::vector<Task> tasks = make_tasks(rig);
+  const double approach_speed = approach_opt.empty() ? 0 : parse_numbers(approach_opt, "--approach-speed").at(0);
+  if (!(approach_speed >= 0)) {
+    std::fprintf(stderr, "ksom_experiment: --approach-speed must be >= 0 m/s (0: the target steps to the start)\n");
+    return 2;
+  }
   const Runner runner{rig, fwd, kp, settings.servo_sigma,
-                      KsomLearning{false, settings.refine, settings.learn_max_span_s}};
+                      KsomLearning{false, settings.refine, settings.learn_max_span_s}, approach_speed};
 
   // The laws. Continuous map and pull settings: DESIGN.md §5's prototype, then the sweep.
   KsomServoOptions cont;
@@ -330,6 +346,12 @@ int main(int argc, char** argv) {
               "%.2f px noise\n", seeds, static_cast<long long>(maps[0].model.size() ? (patterns_opt.empty() ? settings.training.patterns : parse_integer(patterns_opt, "--patterns")) : 0),
               kp, kDelay * 1000, kNoise);
   std::printf("configured ksom law: %s\n", describe(configured).c_str());
+  if (approach_speed > 0)
+    std::printf("approach: the target moves from the home tip to each start at %.3f m/s, then holds it for %.0f s\n",
+                approach_speed, kApproach);
+  else
+    std::printf("approach: the target steps from home to each start and holds it for %.0f s (as the rig's scenario)\n",
+                kApproach);
   std::printf("cells: median / worst over the seeds; line, ellipse: r.m.s. mm; positioning: r.m.s. px (norm of the 4 stereo "
               "coordinates, true features) over the last 1 s; * = some seed above 2x the median\n\n");
   std::printf("| law | W | line | ellipse | positioning | rline1 | rline2 | rline3 | rpos1 | rpos2 | rpos3 | j3 travel pos. (rad) |\n");
