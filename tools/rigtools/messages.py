@@ -27,6 +27,14 @@ def decode(data: bytes):
         return None
 
 
+def bridge_fault(status) -> tuple[bool, str | None]:
+    """A decoded PROCESS_STATUS: (whether arm_bridge sent it, its FAULT message or None).
+    arm_bridge's status message starts with "FAULT" for as long as it is faulted."""
+    if status.name != "arm_bridge":
+        return False, None
+    return True, status.message if status.message.startswith("FAULT") else None
+
+
 @dataclass
 class SequenceCounter:
     """Counts messages, gaps (lost seq numbers) and out-of-order/duplicate seqs of one stream."""

@@ -24,7 +24,7 @@ from rigcommon.netns import isolation_problem
 
 from . import prestart, process_table
 from .machine_lock import MachineLock
-from ..messages import ChannelStats, read_log
+from ..messages import ChannelStats, bridge_fault, read_log
 from ..models import analyze, ensure_model
 from .process_table import VENV_BIN, realtime_available
 from .procs import ManagedProcess, describe_exit
@@ -160,8 +160,9 @@ class Rig:
             return
         if msg.state == rig.process_status_t.RUNNING:
             self.running.add(msg.pid)
-        if msg.name == "arm_bridge" and msg.message.startswith("FAULT") and msg.message != self._seen_fault:
-            self.bridge_fault = self._seen_fault = msg.message
+        _, fault = bridge_fault(msg)
+        if fault is not None and fault != self._seen_fault:
+            self.bridge_fault = self._seen_fault = fault
 
     def on_signal(self, signum, _frame) -> None:
         self.stop_signal = signum

@@ -16,7 +16,7 @@ import rig
 from rigcommon.config import channel, lcm_url, load_rig
 from rigcommon.netns import require_isolated
 
-from ..messages import SequenceCounter
+from ..messages import SequenceCounter, bridge_fault
 from . import scores
 from .tasks import TASKS, Positioning, Sample, SquareWave, TaskRecord, TruthSample, make_task
 
@@ -245,11 +245,11 @@ class BridgeWatch:
 
     def _on_status(self, _ch, data):
         try:
-            msg = rig.process_status_t.decode(data)
+            from_bridge, fault = bridge_fault(rig.process_status_t.decode(data))
         except Exception:
             return
-        if msg.name == "arm_bridge":
-            self.fault = msg.message if msg.message.startswith("FAULT") else None
+        if from_bridge:
+            self.fault = fault
 
     def check(self) -> None:
         if self.fault is not None:
