@@ -218,7 +218,10 @@ class SafetyBoundary:
       position is extrapolated over the data's age plus one cycle (the
       reaction time), p = q + q̇·(age + T); when the stopping point at the
       planned deceleration, p + q̇|q̇|/(2·f·a), lies beyond the margin, full
-      current against the motion; inside the margin a wall that pushes back,
+      current against the motion, and no current along it once the stopping
+      point moved on by q̇·module_watchdog_s does (a bridge that stalls leaves
+      the module its last current until the module's watchdog); inside the
+      margin a wall that pushes back,
       −max_current·(p − hi)/margin − gain·q̇ at most (full current at the
       module's soft limit), so gravity or a controller pushing outwards cannot
       take the joint to BEYOND_SOFT; above overspeed_fraction of max_velocity
@@ -294,6 +297,15 @@ class SafetyBoundary:
             decel = self.s.limit_deceleration_fraction * lim.max_acceleration
             stop = p + vel * abs(vel) / (2.0 * decel)
             wall = imax / lim.margin if lim.margin > 0 else 0.0
+            # A module keeps applying its last current until its watchdog expires: should the
+            # bridge stall now (measured on a busy machine: 45 ms without a cycle, 66 ms without
+            # a reply), a push along the motion would be applied that long. No push outwards
+            # when the joint, carried on for module_watchdog_s, could no longer stop in time.
+            stall = vel * self.s.module_watchdog_s
+            if vel > 0 and stop + stall > lim.hi:
+                x = min(x, 0.0)
+            elif vel < 0 and stop + stall < lim.lo:
+                x = max(x, 0.0)
             if vel > 0 and stop > lim.hi:
                 x = -imax                      # brake now, or it will not stop inside the margin
             elif vel < 0 and stop < lim.lo:

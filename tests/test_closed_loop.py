@@ -32,6 +32,27 @@ def test_powercube7_ksom_positioning_converges_within_limits(tmp_path):
 
 
 
+def test_a_task_file_runs_its_own_tasks_in_order(tmp_path):
+    tasks = tmp_path / "tasks.yaml"
+    tasks.write_text("tasks:\n"
+                     "  - {name: short-line, task: line, from: [0.0, 0.6, 0.1], to: [0.06, 0.6, 0.1]}\n"
+                     "  - {name: nearby, task: positioning, start: [0.06, 0.6, 0.1], goal: [0.0, 0.65, 0.15]}\n")
+    results, proc = run_rig(tmp_path, "--rig", "powercube7", "--law", "ibvs-global", "--tasks", str(tasks))
+    line, pos = results
+    assert line["task"] == "short-line" and pos["task"] == "nearby", results
+    assert line["rms_error_mm"] is not None and pos["final_error_px"] <= 0.5, results
+    assert "short-line" in proc.stdout and "nearby" in proc.stdout
+
+
+def test_a_task_file_with_task_points_on_the_command_line_is_refused(tmp_path):
+    tasks = tmp_path / "tasks.yaml"
+    tasks.write_text("tasks:\n  - {name: a, task: line, from: [0.0, 0.6, 0.1], to: [0.06, 0.6, 0.1]}\n")
+    proc = subprocess.run([RIG, "run", "--runs-dir", str(tmp_path / "runs"), "--tasks", str(tasks), "--task", "line"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "--tasks FILE lists the tasks" in proc.stderr, proc.stdout + proc.stderr
+    assert not (tmp_path / "runs").exists()        # refused before anything started
+
+
 def test_vertical2_rbf_compensation_beats_pd(tmp_path):
     steady = {}
     for law in ("pd-rbf", "pd"):

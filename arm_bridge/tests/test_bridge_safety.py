@@ -162,7 +162,14 @@ def test_current_mode_brakes_before_the_margin_from_extrapolated_data():
     assert p.values == [1.0, -4.0]
     # at q = 0.67 fresh data need no braking yet; 30 ms old data are 0.045 rad behind: brake
     p = b.plan(0.0, cmd([1.0, 1.0], mode=CUR), 0.0, [0.67, 0.67], [1.5, 1.5], ages=[0.0, 0.03])
-    assert p.values == [1.0, -4.0]
+    assert p.values[1] == -4.0
+    # ... but no push along the motion: carried on for the module's watchdog (60 ms, 0.09 rad),
+    # its stop would lie at 1.056 > 1; at q = 0.6 (stop 0.985 even then) the push is passed
+    assert p.values[0] == 0.0
+    p = b.plan(0.0, cmd([1.0, -1.0], mode=CUR), 0.0, [0.6, 0.67], [1.5, 1.5])
+    assert p.values == [1.0, -1.0]                 # a current against the motion is always passed
+    p = b.plan(0.0, cmd([-1.0, 1.0], mode=CUR), 0.0, [-0.67, -0.6], [-1.5, -1.5])
+    assert p.values == [0.0, 1.0]                  # the same at the lower limit
     # moving away from a limit is never braked
     p = b.plan(0.0, cmd([-1.0, 1.0], mode=CUR), 0.0, [0.9, -0.9], [-1.5, 1.5])
     assert p.values == [-1.0, 1.0]

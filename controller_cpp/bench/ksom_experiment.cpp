@@ -16,6 +16,7 @@
 //
 // usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--laws TEXT] [--sweep] [--approach-speed V]
 //                        [--diagnose DIR] [--quiet] [--verbose]
+//        ksom_experiment --print-tasks   the random tasks as a task file for `rig run --tasks` (JSON), nothing else
 //   --laws TEXT   only the laws whose name contains TEXT (and the model reference)
 //   --verbose     one line per law, map, seed and task on stderr (with the approach's final error)
 //   --sweep       also the ablations of the continuous map and the null-space pull
@@ -107,6 +108,31 @@ std::vector<Task> make_tasks(const rig::Rig& rig) {
   return out;
 }
 
+// The random tasks (rline*, rpos*) as a task file of `rig run --tasks`, so that the rig runs
+// exactly these (rigtools.scoring.tasks.load_task_file).
+void write_task_file(const std::vector<Task>& tasks) {
+  auto point = [](const Eigen::Vector3d& p) {
+    char b[96];
+    std::snprintf(b, sizeof b, "[%.17g, %.17g, %.17g]", p[0], p[1], p[2]);
+    return std::string(b);
+  };
+  std::printf("{\"source\": \"ksom_experiment --print-tasks: inside Table 2 shrunk by 10 %% per side, seed 14\",\n"
+              " \"tasks\": [");
+  const char* sep = "\n";
+  for (const Task& t : tasks) {
+    if (t.name.rfind("rline", 0) == 0)
+      std::printf("%s  {\"name\": \"%s\", \"task\": \"line\", \"from\": %s, \"to\": %s}", sep, t.name.c_str(),
+                  point(t.start).c_str(), point(t.target(t.duration)).c_str());
+    else if (t.name.rfind("rpos", 0) == 0)
+      std::printf("%s  {\"name\": \"%s\", \"task\": \"positioning\", \"start\": %s, \"goal\": %s}", sep,
+                  t.name.c_str(), point(t.start).c_str(), point(t.target(0)).c_str());
+    else
+      continue;
+    sep = ",\n";
+  }
+  std::printf("\n]}\n");
+}
+
 constexpr double kDt = 1.0 / 30, kDelay = 0.040, kNoise = 0.03, kApproach = 10;
 
 struct Runner {
@@ -196,10 +222,11 @@ std::string fmt(double v, bool px) {
 
 int main(int argc, char** argv) {
   std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir, laws_opt, approach_opt;
-  bool sweep = false, quiet = false, verbose = false;
+  bool sweep = false, quiet = false, verbose = false, print_tasks = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--sweep") sweep = true;
+    if (a == "--print-tasks") print_tasks = true;
+    else if (a == "--sweep") sweep = true;
     else if (a == "--quiet") quiet = true;
     else if (a == "--verbose") verbose = true;
     else if (!take_option(argc, argv, i, "--seeds", &seeds_opt) && !take_option(argc, argv, i, "--patterns", &patterns_opt) &&
@@ -217,6 +244,10 @@ int main(int argc, char** argv) {
   const int seeds = int(parse_integer(seeds_opt, "--seeds"));
   const double kp = kp_opt.empty() ? settings.kp : parse_numbers(kp_opt, "--kp").at(0);
   const std::vector<Task> tasks = make_tasks(rig);
+  if (print_tasks) {
+    write_task_file(tasks);
+    return 0;
+  }
   const double approach_speed = approach_opt.empty() ? 0 : parse_numbers(approach_opt, "--approach-speed").at(0);
   if (!(approach_speed >= 0)) {
     std::fprintf(stderr, "ksom_experiment: --approach-speed must be >= 0 m/s (0: the target steps to the start)\n");

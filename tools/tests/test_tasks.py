@@ -4,8 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from rigcommon.config import load_rig
-from rigtools.scoring.tasks import Ellipse, Line, Positioning, Sample, SquareWave, TaskRecord, TruthSample, make_task
+from rigcommon.config import ConfigError, load_rig
+from rigtools.scoring.tasks import (Ellipse, Line, Positioning, Sample, SquareWave, TaskRecord, TruthSample,
+                                   load_task_file, make_task)
 
 T0 = 1_800_000_000_000_000      # a window's start, µs (wall clock)
 
@@ -52,6 +53,39 @@ def test_overrides_from_the_command_line(pc):
     assert line.start.tolist() == [0, 0.5, 0] and line.duration == 3
     with pytest.raises(KeyError, match="no task 'square-x'"):
         make_task("powercube7", "square-x", pc.tasks)
+
+
+def test_a_task_file_names_its_lines_and_positionings(pc, tmp_path):
+    path = tmp_path / "tasks.yaml"
+    path.write_text("tasks:\n"
+                    "  - {name: rline1, task: line, from: [0.1, 0.4, 0.0], to: [0.1, 0.6, 0.0]}\n"
+                    "  - {name: rpos1, task: positioning, start: [0, 0.5, 0.1], goal: [0.1, 0.6, 0.2], duration: 12}\n")
+    line, pos = load_task_file("powercube7", path, pc.tasks)
+    assert isinstance(line, Line) and line.name == "rline1" and line.speed == 0.02
+    assert line.start.tolist() == [0.1, 0.4, 0.0] and line.end.tolist() == [0.1, 0.6, 0.0]
+    assert line.duration == pytest.approx(0.2 / 0.02 + 1.0)     # the traverse and the hold at its end
+    assert isinstance(pos, Positioning) and pos.name == "rpos1" and pos.timeout == 12
+    assert pos.start.tolist() == [0, 0.5, 0.1] and pos.goal.tolist() == [0.1, 0.6, 0.2]
+
+
+@pytest.mark.parametrize("body, says", [
+    ("tasks: []", "non-empty list"),
+    ("tasks:\n  - {name: a, task: ellipse, from: [0, 0, 0], to: [1, 0, 0]}", "task must be one of line, positioning"),
+    ("tasks:\n  - {task: line, from: [0, 0, 0], to: [1, 0, 0]}", "needs a name"),
+    ("tasks:\n  - {name: a, task: line, from: [0, 0, 0], to: [1, 0, 0]}\n"
+     "  - {name: a, task: line, from: [0, 0, 0], to: [1, 0, 0]}", "needs a name of its own"),
+    ("tasks:\n  - {name: a, task: line, from: [0, 0], to: [1, 0, 0]}", "from must be a point"),
+    ("tasks:\n  - {name: a, task: line, from: [0, 0, .nan], to: [1, 0, 0]}", "from must be a point"),
+    ("tasks:\n  - {name: a, task: positioning, start: [0, 0, 0], goal: [0, 0, 0]}", "the same point"),
+    ("tasks:\n  - {name: a, task: line, from: [0, 0, 0], to: [1, 0, 0], speed: 3}", "unknown key(s) speed"),
+    ("tasks:\n  - {name: a, task: line, from: [0, 0, 0], to: [1, 0, 0], duration: -1}", "duration must be"),
+])
+def test_a_bad_task_file_is_refused_with_its_reason(pc, tmp_path, body, says):
+    path = tmp_path / "tasks.yaml"
+    path.write_text(body)
+    with pytest.raises(ConfigError) as err:
+        load_task_file("powercube7", path, pc.tasks)
+    assert says in str(err.value) and str(path) in str(err.value)
 
 
 def test_square_waves_follow_seed_2():

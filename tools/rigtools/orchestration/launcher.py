@@ -30,7 +30,7 @@ from .process_table import VENV_BIN, realtime_available
 from .procs import ManagedProcess, describe_exit
 from ..scoring.results import fmt, print_results
 from ..scoring.scenario import Scenario, progress_printer
-from ..scoring.tasks import TASKS, make_task
+from ..scoring.tasks import TASKS, load_task_file, make_task
 from ..scoring.timing import windows_for
 
 READY_TIMEOUT_S = 60.0
@@ -79,6 +79,9 @@ def add_arguments(parser, scenario: bool = True) -> None:
                             help="line start, m")
         parser.add_argument("--to", dest="line_to", nargs=3, type=float, metavar=("X", "Y", "Z"), help="line end, m")
         parser.add_argument("--duration", type=float, help="scored duration of each task, s")
+        parser.add_argument("--tasks", metavar="FILE", dest="task_file",
+                            help="run the lines and positioning tasks listed in this YAML/JSON file instead "
+                                 "(README: task files)")
         parser.add_argument("--json", help="also write the results to this file")
         parser.add_argument("--no-report", action="store_true", help="skip the figures and report.md")
     # Set by `rig run-distributed`: run processes inside other hosts' namespaces (HOST=PID of its holder).
@@ -247,6 +250,8 @@ def launch(args, with_scenario: bool) -> int:
     args.law = args.law or default_law(args.rig)
     rig_cfg = load_rig(args.rig)
     prestart.check_configs(args)       # a bad configuration stops here: nothing started, no run folder
+    if with_scenario:
+        args.scenario_tasks = scenario_tasks(args, rig_cfg)    # and so does a bad task
     lock = MachineLock()
     lock.acquire()                     # a second rig on the machine stops here too
     try:
@@ -327,11 +332,29 @@ def _launch_locked(args, with_scenario: bool, rig_cfg, lock: MachineLock) -> int
     return status
 
 
-def run_scenario(args, bus: Rig, rig_cfg) -> list[dict]:
+def scenario_tasks(args, rig_cfg) -> list:
+    """The tasks `rig run` will score: --tasks FILE, or --task (all: the rig's own) with the
+    command line's points."""
+    if args.task_file:
+        if args.task != "all" or any(v is not None for v in (args.start, args.goal, args.line_from, args.line_to)):
+            raise ConfigError("--tasks FILE lists the tasks and their points: not with --task, --start, "
+                              "--goal, --from or --to")
+        tasks = load_task_file(args.rig, args.task_file, rig_cfg.tasks)
+        if args.duration is not None:
+            for task in tasks:
+                task.duration = task.timeout = args.duration
+        return tasks
     overrides = {"start": args.start, "goal": args.goal, "from": args.line_from, "to": args.line_to,
                  "duration": args.duration}
     names = TASKS[args.rig] if args.task == "all" else [args.task]
-    tasks = [make_task(args.rig, name, rig_cfg.tasks, overrides) for name in names]
+    try:
+        return [make_task(args.rig, name, rig_cfg.tasks, overrides) for name in names]
+    except KeyError as exc:
+        raise ConfigError(exc.args[0]) from None
+
+
+def run_scenario(args, bus: Rig, rig_cfg) -> list[dict]:
+    tasks = args.scenario_tasks
     scenario = Scenario(bus.lc, args.rig, args.law, progress=progress_printer())
     results = []
     for task in tasks:

@@ -1,8 +1,11 @@
 """rig reproduce: both papers' experiments from a clean state, one command.
 
 Trains the minimum-norm and the weighted KSOM, runs seed 1's three tasks with
-ksom (both weightings, with and without feed-forward), ibvs-global and
-ibvs-local, seed 2's two square waves with pd-rbf and pd, runs ksom_analyze,
+ksom (both weightings, the configured and the paper-literal law), ibvs-global
+and ibvs-local, three random lines and three random positionings inside
+Table 2 (the kinematic study's, `ksom_experiment --print-tasks`) with ksom
+(both maps) and ibvs-global-ff, seed 2's two square waves with pd-rbf and pd,
+runs ksom_analyze,
 and writes reproduction/REPORT.md: every figure regenerated, and the
 paper-vs-rig table with each goal shown as met or missed, and the same as the
 self-contained REPORT.html. Only the newest run folder of each experiment is
@@ -22,9 +25,11 @@ from pathlib import Path
 from rigcommon.config import REPO_ROOT, load_rig, process_config
 
 from .. import models
-from .reproduce_report import write_report
+from .reproduce_report import RANDOM_TASKS, write_report
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
+# The kinematic study's random tasks (its one definition), written as a task file.
+KSOM_EXPERIMENT = REPO_ROOT / "build" / "controller_cpp" / "ksom_experiment"
 
 
 @dataclass
@@ -35,9 +40,11 @@ class Experiment:
     weighting: str | None = None
     feed_forward: bool | None = None     # None: as config/controller.yaml says
     ksom_paper: bool = False             # the paper-literal ksom law (rig run --ksom-paper)
+    random_tasks: bool = False           # the random tasks of RANDOM_TASKS (rig run --tasks) instead of the paper's
 
-    def argv(self, model: Path | None, runs: Path) -> list[str]:
-        a = [RIG, "run", "--rig", self.rig, "--law", self.law, "--task", "all", "--runs-dir", str(runs)]
+    def argv(self, model: Path | None, runs: Path, task_file: Path | None = None) -> list[str]:
+        tasks = ["--tasks", str(task_file)] if self.random_tasks else ["--task", "all"]
+        a = [RIG, "run", "--rig", self.rig, "--law", self.law, *tasks, "--runs-dir", str(runs)]
         if model is not None:
             a += ["--model", str(model)]
         if self.feed_forward is not None:
@@ -54,6 +61,10 @@ EXPERIMENTS = [
     Experiment("ibvs-global", "powercube7", "ibvs-global", feed_forward=False),
     Experiment("ibvs-global-ff", "powercube7", "ibvs-global", feed_forward=True),
     Experiment("ibvs-local", "powercube7", "ibvs-local", feed_forward=False),
+    # issue 14: the same laws on three lines and three positionings drawn inside Table 2
+    Experiment("random-ksom-min-norm", "powercube7", "ksom", "min-norm", random_tasks=True),
+    Experiment("random-ksom-weighted", "powercube7", "ksom", "weighted", random_tasks=True),
+    Experiment("random-ibvs-global-ff", "powercube7", "ibvs-global", feed_forward=True, random_tasks=True),
     Experiment("vertical2-pd-rbf", "vertical2", "pd-rbf"),
     Experiment("vertical2-pd", "vertical2", "pd"),
 ]
@@ -99,10 +110,18 @@ def keep_compressed(label_runs: Path) -> None:
             can_log.unlink()
 
 
-def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path, attempts: int = 2) -> dict:
+def write_random_tasks(out: Path) -> Path:
+    path = out / RANDOM_TASKS
+    path.write_text(subprocess.run([str(KSOM_EXPERIMENT), "--print-tasks"], check=True, capture_output=True,
+                                   text=True).stdout)
+    return path
+
+
+def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path, attempts: int = 2,
+                   task_file: Path | None = None) -> dict:
     """One `rig run`; a failed run (e.g. a bridge FAULT on a loaded machine) is
     retried once, and the report says so."""
-    argv = e.argv(model, runs / e.label)
+    argv = e.argv(model, runs / e.label, task_file)
     folder = out / e.label
     entry = {"label": e.label, "rig": e.rig, "law": e.law, "weighting": e.weighting, "feed_forward": e.feed_forward,
              "command": " ".join(argv[1:]), "results": [], "attempts": 0}
@@ -150,7 +169,9 @@ def run(args) -> int:
                         "--errors", str(folder / "ksom_centre_errors.csv"), "--diagnose", str(folder)],
                        check=True, stdout=subprocess.DEVNULL)
         say(f"{weighting} KSOM: {path.name} ({seconds:.1f} s), ksom_analyze → {folder}")
-    entries = [run_experiment(e, trained[e.weighting]["model"] if e.weighting else None, out, runs)
+    task_file = write_random_tasks(out) if any(e.random_tasks for e in selected) else None
+    entries = [run_experiment(e, trained[e.weighting]["model"] if e.weighting else None, out, runs,
+                              task_file=task_file)
                for e in selected]
     kp = float(process_config("controller", "powercube7")["kp"])
     report = write_report(out, entries, trained, load_rig("powercube7"), kp, started, time.monotonic() - t0)

@@ -144,6 +144,39 @@ def seed1_table(entries: dict, cfg, travel: dict) -> list[str]:
     return head + rows
 
 
+RANDOM_COLUMNS = ["random-ksom-min-norm", "random-ksom-weighted", "random-ibvs-global-ff"]
+RANDOM_TASKS = "random-tasks.json"     # the task file rig reproduce writes into the report folder
+
+
+def random_tasks_table(entries: dict, task_file: Path) -> list[str]:
+    """Issue 14's generalisation check: the paper's goals on the random tasks (task file)."""
+    cols = [c for c in RANDOM_COLUMNS if c in entries]
+    if not cols:
+        return []
+    from rigcommon.config import load_yaml
+    tasks = load_yaml(task_file)["tasks"] if task_file.exists() else []
+    rows = ["| task | from / start → to / goal (m) | figure | " + " | ".join(cols) + " |",
+            "|---|---|---|" + "---|" * len(cols)]
+    ok = {c: [] for c in cols}
+    for t in tasks:
+        line = t["task"] == "line"
+        a, b = (t["from"], t["to"]) if line else (t["start"], t["goal"])
+        key, name = ("rms_error_mm", "r.m.s. error (mm)") if line else ("final_error_px", "final error (px)")
+        shown = []
+        for c in cols:
+            value = by_task(entries[c]).get(t["name"], {}).get(key)
+            w = "weighted" if "weighted" in c else "min-norm"
+            if c.startswith("random-ksom"):
+                ok[c].append(value is not None and value <= KSOM_GOALS[w]["line" if line else "positioning"][0])
+            shown.append("—" if value is None else f"{value:.3f}")
+        where = " → ".join("(" + ", ".join(f"{x:.3f}" for x in p) + ")" for p in (a, b))
+        rows.append(f"| {t['name']} | {where} | {name} | " + " | ".join(shown) + " |")
+    rows.append("| all | | within the paper's tasks' must-reach bounds (line ≤ 0.7 / 1.3 mm, positioning ≤ 0.05 px) | "
+                + " | ".join(verdict(all(ok[c]) if ok[c] else None) if c in ok and c.startswith("random-ksom")
+                             else "(reference)" for c in cols) + " |")
+    return rows
+
+
 def seed2_table(entries: dict) -> list[str]:
     rbf, pd = entries.get("vertical2-pd-rbf"), entries.get("vertical2-pd")
     rows = ["| square wave | figure | pd-rbf | pd | paper (Figs 2, 3) |", "|---|---|---|---|---|"]
@@ -229,6 +262,13 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
            f"precomputed ΣhA, P law at Kp = {cfg_ctrl['kp']:g} s⁻¹, no feed-forward); `-ff` = with "
            "the target's image velocity fed forward.", ""]
     md += seed1_table(entries, cfg7, travel) + [""]
+    random_rows = random_tasks_table(entries, out / RANDOM_TASKS)
+    if random_rows:
+        md += ["### The same laws on random tasks inside Table 2", "",
+               "Three lines and three positionings drawn inside Table 2 (shrunk by 10 % per side) by a fixed "
+               "seed: the kinematic study's own (`ksom_experiment --print-tasks`, written to "
+               "`random-tasks.json`), run with `rig run --tasks`; the configured ksom law with both maps, and "
+               "ibvs-global-ff (the exact model Jacobian) as the reference.", ""] + random_rows + [""]
     md += ["## Seed 2 (PD + RBF gravity compensation, 2-DOF vertical arm)", ""] + seed2_table(entries) + [""]
     md += ["What the figures mean (both tables):", ""] + [f"* {line}" for line in
                                                           legend([r for e in entry_list for r in e["results"]])]

@@ -141,6 +141,56 @@ def make_task(rig_name: str, name: str, cfg: dict, overrides: dict | None = None
     raise KeyError(f"unknown task '{name}'")
 
 
+# A task file (`rig run --tasks FILE`): YAML or JSON, a list under `tasks:` of
+#   {name: rline1, task: line, from: [x, y, z], to: [x, y, z]}
+#   {name: rpos1, task: positioning, start: [x, y, z], goal: [x, y, z]}
+# each a task of the rig file with its points replaced (and, optionally, `duration`).
+TASK_FILE_KEYS = {"line": ("from", "to"), "positioning": ("start", "goal")}
+
+
+def load_task_file(rig_name: str, path, cfg: dict) -> list[Task]:
+    """The tasks of a task file, in its order, each named as the file names it."""
+    from rigcommon.config import ConfigError, load_yaml
+    entries = load_yaml(path).get("tasks")
+    if not isinstance(entries, list) or not entries:
+        raise ConfigError(f"{path}: expected a non-empty list under 'tasks:'")
+    out, names = [], set()
+    for k, e in enumerate(entries):
+        where = f"{path}: tasks[{k}]"
+        if not isinstance(e, dict):
+            raise ConfigError(f"{where}: expected a mapping with name, task and its points")
+        kind, name = e.get("task"), e.get("name")
+        if kind not in TASK_FILE_KEYS or kind not in cfg:
+            raise ConfigError(f"{where}: task must be one of {', '.join(t for t in TASK_FILE_KEYS if t in cfg)} "
+                              f"for rig {rig_name}, not {kind!r}")
+        if not isinstance(name, str) or not name or name in names:
+            raise ConfigError(f"{where}: needs a name of its own (got {name!r})")
+        unknown = set(e) - {"name", "task", "duration", *TASK_FILE_KEYS[kind]}
+        if unknown:
+            raise ConfigError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
+        overrides = {}
+        for key in TASK_FILE_KEYS[kind]:
+            value = e.get(key)
+            if (not isinstance(value, list) or len(value) != 3
+                    or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                               for x in value)):
+                raise ConfigError(f"{where}: {key} must be a point [x, y, z] in m, got {value!r}")
+            overrides[key] = value
+        if "duration" in e:
+            d = e["duration"]
+            if isinstance(d, bool) or not isinstance(d, (int, float)) or not d > 0:
+                raise ConfigError(f"{where}: duration must be a positive number of seconds, got {d!r}")
+            overrides["duration"] = d
+        a, b = (np.asarray(overrides[key], float) for key in TASK_FILE_KEYS[kind])
+        if np.linalg.norm(b - a) == 0:
+            raise ConfigError(f"{where}: {' and '.join(TASK_FILE_KEYS[kind])} are the same point")
+        task = make_task(rig_name, kind, cfg, overrides)
+        task.name = name
+        names.add(name)
+        out.append(task)
+    return out
+
+
 @dataclass
 class Sample:
     """One tracker sample: the features of one image pair (scores: "tracker sample")."""
