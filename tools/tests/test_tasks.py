@@ -176,3 +176,21 @@ def test_ellipse_window_scores_by_image_instant_in_any_arrival_order(pc):
     assert res["final_error_px"] == pytest.approx(np.mean([errors[k] for k in range(21, 31)]))
     assert res["rms_error_px"] == pytest.approx(math.sqrt(np.mean([e * e for e in errors.values()])))
     assert res["settle_time_s"] is None and "tracked_s" not in res
+
+
+def test_the_kinematic_studys_random_tasks_load_as_a_task_file(pc, tmp_path):
+    """ksom_experiment --print-tasks (the one definition of the random tasks) → rig run --tasks."""
+    import subprocess
+    from rigcommon.config import REPO_ROOT
+    out = subprocess.run([str(REPO_ROOT / "build" / "controller_cpp" / "ksom_experiment"), "--print-tasks"],
+                         capture_output=True, text=True, timeout=60, check=True).stdout
+    path = tmp_path / "random-tasks.json"
+    path.write_text(out)
+    tasks = load_task_file("powercube7", path, pc.tasks)
+    assert [t.name for t in tasks] == ["rline1", "rline2", "rline3", "rpos1", "rpos2", "rpos3"]
+    lo = np.array([pc.workspace[a][0] for a in "xyz"])
+    hi = np.array([pc.workspace[a][1] for a in "xyz"])
+    for t in tasks:
+        end = t.end if isinstance(t, Line) else t.goal
+        for p in (t.start, end):
+            assert (p > lo).all() and (p < hi).all(), (t.name, p)     # inside Table 2

@@ -1,0 +1,34 @@
+"""rig reproduce's table of the random tasks: values by task name, verdicts against the paper's bounds."""
+import json
+
+from rigtools.scoring.reproduce_report import random_tasks_table
+
+
+def entry(label, results):
+    return {"label": label, "results": [{"task": t, **r} for t, r in results.items()]}
+
+
+def test_random_tasks_table_judges_each_map_against_its_own_bounds(tmp_path):
+    tasks = tmp_path / "random-tasks.json"
+    tasks.write_text(json.dumps({"tasks": [
+        {"name": "rline1", "task": "line", "from": [0.1, 0.4, 0.0], "to": [0.0, 0.5, 0.2]},
+        {"name": "rpos1", "task": "positioning", "start": [0.2, 0.4, 0.1], "goal": [0.2, 0.7, 0.1]}]}))
+    entries = {
+        # 0.9 mm is beyond the min-norm map's 0.7 mm but inside the weighted map's 1.3 mm
+        "random-ksom-min-norm": entry("random-ksom-min-norm", {"rline1": {"rms_error_mm": 0.9},
+                                                               "rpos1": {"final_error_px": 0.01}}),
+        "random-ksom-weighted": entry("random-ksom-weighted", {"rline1": {"rms_error_mm": 0.9},
+                                                               "rpos1": {"final_error_px": 0.02}}),
+        "random-ibvs-global-ff": entry("random-ibvs-global-ff", {"rline1": {"rms_error_mm": 0.2}}),
+    }
+    rows = random_tasks_table(entries, tasks)
+    line = next(r for r in rows if r.startswith("| rline1 "))
+    assert "(0.100, 0.400, 0.000) → (0.000, 0.500, 0.200)" in line and "| 0.900 | 0.900 | 0.200 |" in line
+    pos = next(r for r in rows if r.startswith("| rpos1 "))
+    assert pos.endswith("| 0.010 | 0.020 | — |")
+    verdicts = rows[-1]
+    assert verdicts.endswith("| **missed** | met | (reference) |"), verdicts
+
+
+def test_no_random_runs_no_table(tmp_path):
+    assert random_tasks_table({}, tmp_path / "random-tasks.json") == []
