@@ -31,7 +31,9 @@ powercube7:
   # still sees it: that camera's last sighting stands in for this long, so the arm
   # moves on instead of stopping where it hides the LED (0: hold at once).
   target_memory_s: 0.5
-  velocity_limit_fraction: 1.0   # of each joint's max_velocity (config/rigs)
+  # Of each joint's max_velocity (config/rigs). Not 1: a command at the limit itself left the simulated
+  # joint 1.000036x over it (make reproduce, 2026-12-17, random positionings that saturate the speed).
+  velocity_limit_fraction: 0.99
   ksom:
     lattice: [7, 7, 7]
     weights: [1, 1, 1, 1, 1, 1]  # W (joints 1-6); the weighted map of seed 1: [1, 1, 100, 1, 1, 1]
