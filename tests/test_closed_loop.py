@@ -41,6 +41,7 @@ def test_a_task_file_runs_its_own_tasks_in_order(tmp_path):
     line, pos = results
     assert line["task"] == "short-line" and pos["task"] == "nearby", results
     assert line["rms_error_mm"] is not None and pos["final_error_px"] <= 0.5, results
+    assert line["approach"]["reached"] and pos["approach"]["reached"], results
     assert "short-line" in proc.stdout and "nearby" in proc.stdout
 
 

@@ -16,7 +16,9 @@ def test_random_tasks_table_judges_each_map_against_its_own_bounds(tmp_path):
     entries = {
         # 0.9 mm is beyond the min-norm map's 0.7 mm but inside the weighted map's 1.3 mm
         "random-ksom-min-norm": entry("random-ksom-min-norm", {"rline1": {"rms_error_mm": 0.9},
-                                                               "rpos1": {"final_error_px": 0.01}}),
+                                                               "rpos1": {"final_error_px": 0.01, "approach": {
+                                                                   "reached": False, "seconds": 20.1,
+                                                                   "error_px": None}}}),
         "random-ksom-weighted": entry("random-ksom-weighted", {"rline1": {"rms_error_mm": 0.9},
                                                                "rpos1": {"final_error_px": 0.02}}),
         "random-ibvs-global-ff": entry("random-ibvs-global-ff", {"rline1": {"rms_error_mm": 0.2}}),
@@ -26,8 +28,11 @@ def test_random_tasks_table_judges_each_map_against_its_own_bounds(tmp_path):
     assert "(0.100, 0.400, 0.000) → (0.000, 0.500, 0.200)" in line and "| 0.900 | 0.900 | 0.200 |" in line
     pos = next(r for r in rows if r.startswith("| rpos1 "))
     assert pos.endswith("| 0.010 | 0.020 | — |")
-    verdicts = rows[-1]
+    verdicts = next(r for r in rows if r.startswith("| all "))
     assert verdicts.endswith("| **missed** | met | (reference) |"), verdicts
+    assert "min-norm: line ≤ 0.7 mm" in verdicts and "weighted: line ≤ 1.3 mm" in verdicts
+    assert rows[-1] == ("Approach timed out (scored from wherever the arm was, not from the task's start): "
+                        "rpos1 in random-ksom-min-norm (no features after 20 s).")
 
 
 def test_no_random_runs_no_table(tmp_path):

@@ -66,6 +66,9 @@ def test_a_task_file_names_its_lines_and_positionings(pc, tmp_path):
     assert line.duration == pytest.approx(0.2 / 0.02 + 1.0)     # the traverse and the hold at its end
     assert isinstance(pos, Positioning) and pos.name == "rpos1" and pos.timeout == 12
     assert pos.start.tolist() == [0, 0.5, 0.1] and pos.goal.tolist() == [0.1, 0.6, 0.2]
+    # the command line's --duration for the entries without their own, read as make_task reads it
+    line, pos = load_task_file("powercube7", path, pc.tasks, duration=4)
+    assert line.duration == 4 and pos.timeout == 12 and pos.duration is None
 
 
 @pytest.mark.parametrize("body, says", [

@@ -339,11 +339,7 @@ def scenario_tasks(args, rig_cfg) -> list:
         if args.task != "all" or any(v is not None for v in (args.start, args.goal, args.line_from, args.line_to)):
             raise ConfigError("--tasks FILE lists the tasks and their points: not with --task, --start, "
                               "--goal, --from or --to")
-        tasks = load_task_file(args.rig, args.task_file, rig_cfg.tasks)
-        if args.duration is not None:
-            for task in tasks:
-                task.duration = task.timeout = args.duration
-        return tasks
+        return load_task_file(args.rig, args.task_file, rig_cfg.tasks, args.duration)
     overrides = {"start": args.start, "goal": args.goal, "from": args.line_from, "to": args.line_to,
                  "duration": args.duration}
     names = TASKS[args.rig] if args.task == "all" else [args.task]

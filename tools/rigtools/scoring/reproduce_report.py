@@ -171,9 +171,19 @@ def random_tasks_table(entries: dict, task_file: Path) -> list[str]:
             shown.append("—" if value is None else f"{value:.3f}")
         where = " → ".join("(" + ", ".join(f"{x:.3f}" for x in p) + ")" for p in (a, b))
         rows.append(f"| {t['name']} | {where} | {name} | " + " | ".join(shown) + " |")
-    rows.append("| all | | within the paper's tasks' must-reach bounds (line ≤ 0.7 / 1.3 mm, positioning ≤ 0.05 px) | "
-                + " | ".join(verdict(all(ok[c]) if ok[c] else None) if c in ok and c.startswith("random-ksom")
-                             else "(reference)" for c in cols) + " |")
+    bounds = "; ".join(f"{w}: line ≤ {g['line'][0]} mm, positioning ≤ {g['positioning'][0]} px"
+                       for w, g in KSOM_GOALS.items())
+    rows.append(f"| all | | within the paper's tasks' must-reach bounds ({bounds}) | "
+                + " | ".join(verdict(all(ok[c]) if ok[c] else None) if c.startswith("random-ksom") else "(reference)"
+                             for c in cols) + " |")
+    def left(a: dict) -> str:
+        return "no features" if a.get("error_px") is None else f"|e| {a['error_px']:.2f} px"
+
+    missed = [f"{t['name']} in {c} ({left(a)} after {a['seconds']:.0f} s)" for t in tasks for c in cols
+              if (a := by_task(entries[c]).get(t["name"], {}).get("approach")) and not a["reached"]]
+    if missed:
+        rows += ["", "Approach timed out (scored from wherever the arm was, not from the task's start): "
+                 + "; ".join(missed) + "."]
     return rows
 
 

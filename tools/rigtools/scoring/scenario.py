@@ -165,6 +165,7 @@ class Scenario:
         # Approach: hold the start point until the arm is there (unscored).
         t0 = time.monotonic()
         inside_since = None
+        reached = True
         while True:
             t = time.monotonic() - t0
             self.publish_target(task, "approach", t, task.start, np.zeros(len(task.start)))
@@ -180,7 +181,9 @@ class Scenario:
             if t > task.approach_timeout:
                 print(f"\nrig scenario: {task.name}: the arm did not reach the start point within "
                       f"{task.approach_timeout:.0f} s (|e| = {err}); scoring from where it is", file=sys.stderr)
+                reached = False
                 break
+        approach = {"reached": reached, "seconds": t, "error_px": err}
         # Scored phase.
         before = {ch: c.lost for ch, c in self.seq.items()}
         window_start = int(time.time() * 1e6)
@@ -210,6 +213,7 @@ class Scenario:
         record.lost = {ch: c.lost - before.get(ch, 0) for ch, c in self.seq.items()}
         result = record.results(self.rig.name, self.law, self.rig.joints)
         result["window_utime"] = [record.start_us, record.end_us]
+        result["approach"] = approach     # reached: False when the window started from wherever the arm was
         if isinstance(task, SquareWave):
             result["reference_px"] = task.center.tolist()
         if hasattr(task, "speed"):

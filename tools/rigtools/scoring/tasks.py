@@ -148,8 +148,9 @@ def make_task(rig_name: str, name: str, cfg: dict, overrides: dict | None = None
 TASK_FILE_KEYS = {"line": ("from", "to"), "positioning": ("start", "goal")}
 
 
-def load_task_file(rig_name: str, path, cfg: dict) -> list[Task]:
-    """The tasks of a task file, in its order, each named as the file names it."""
+def load_task_file(rig_name: str, path, cfg: dict, duration: float | None = None) -> list[Task]:
+    """The tasks of a task file, in its order, each named as the file names it; `duration`
+    (the command line's) for the entries that give none, as make_task reads it."""
     from rigcommon.config import ConfigError, load_yaml
     entries = load_yaml(path).get("tasks")
     if not isinstance(entries, list) or not entries:
@@ -181,6 +182,8 @@ def load_task_file(rig_name: str, path, cfg: dict) -> list[Task]:
             if isinstance(d, bool) or not isinstance(d, (int, float)) or not d > 0:
                 raise ConfigError(f"{where}: duration must be a positive number of seconds, got {d!r}")
             overrides["duration"] = d
+        elif duration is not None:
+            overrides["duration"] = duration
         a, b = (np.asarray(overrides[key], float) for key in TASK_FILE_KEYS[kind])
         if np.linalg.norm(b - a) == 0:
             raise ConfigError(f"{where}: {' and '.join(TASK_FILE_KEYS[kind])} are the same point")
