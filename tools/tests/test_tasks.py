@@ -71,6 +71,13 @@ def test_a_task_file_names_its_lines_and_positionings(pc, tmp_path):
     assert line.duration == 4 and pos.timeout == 12 and pos.duration is None
 
 
+def test_a_task_file_for_vertical2_is_refused(tmp_path):
+    path = tmp_path / "tasks.yaml"
+    path.write_text("tasks:\n  - {name: a, task: line, from: [0, 0, 0], to: [1, 0, 0]}")
+    with pytest.raises(ConfigError, match="rig vertical2 has no line or positioning task"):
+        load_task_file("vertical2", path, load_rig("vertical2").tasks)
+
+
 @pytest.mark.parametrize("body, says", [
     ("tasks: []", "non-empty list"),
     ("tasks:\n  - {name: a, task: ellipse, from: [0, 0, 0], to: [1, 0, 0]}", "task must be one of line, positioning"),

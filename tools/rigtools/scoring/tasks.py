@@ -162,8 +162,9 @@ def load_task_file(rig_name: str, path, cfg: dict, duration: float | None = None
             raise ConfigError(f"{where}: expected a mapping with name, task and its points")
         kind, name = e.get("task"), e.get("name")
         if kind not in TASK_FILE_KEYS or kind not in cfg:
-            raise ConfigError(f"{where}: task must be one of {', '.join(t for t in TASK_FILE_KEYS if t in cfg)} "
-                              f"for rig {rig_name}, not {kind!r}")
+            kinds = [t for t in TASK_FILE_KEYS if t in cfg]
+            raise ConfigError(f"{where}: task must be one of {', '.join(kinds)}, not {kind!r}" if kinds else
+                              f"{where}: rig {rig_name} has no line or positioning task to run from a file")
         if not isinstance(name, str) or not name or name in names:
             raise ConfigError(f"{where}: needs a name of its own (got {name!r})")
         unknown = set(e) - {"name", "task", "duration", *TASK_FILE_KEYS[kind]}
