@@ -200,7 +200,9 @@ class Bridge:
 
     # ------------------------------------------------------------ loop
     def run(self, stop: threading.Event) -> None:
-        fd = self.lc.fileno()
+        """Cycles at cycle_hz until `stop`. Between cycles it sleeps: LCM is read at
+        each cycle's start, where the news is first used (waking for every command
+        as it came cost a wake-up, ~40 µs of CPU on these VMs, per command)."""
         period = self.s.period
         next_t = self.clock()
         while not stop.is_set():
@@ -215,12 +217,9 @@ class Bridge:
             if now > next_t + period:      # a whole cycle behind: start afresh, no burst of cycles
                 self.overruns += 1
                 next_t = now
-            while not stop.is_set():
-                wait = next_t - self.clock()
-                if wait <= 0:
-                    break
-                if select.select([fd], [], [], wait)[0]:
-                    self.lc.handle()
+            wait = next_t - self.clock()
+            if wait > 0:
+                time.sleep(wait)
         self.stop()
 
     def _drain_lcm(self) -> None:

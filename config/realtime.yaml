@@ -13,13 +13,16 @@
 # reports, model training.
 fifo_priority:
   delay_relay: 85      # fault injection only (rig run-distributed --link-delay): it is the network
-  sim_arm_can: 83      # sim_arm's module-bus thread: the modules answer as hardware does
+  sim_arm_can: 83      # sim_arm's loop once it serves the CAN bus (the physics steps, the emulated
+                       # modules between them): the modules answer as hardware does. One thread
+                       # holds one CPU at most, so the bridge always has the other
   arm_bridge: 80
-  sim_arm: 78          # the physics, below the bridge: a physics thread catching up after a lag
-                       # (batches of steps) kept the bridge off both CPUs between the CAN thread's
-                       # frames for 15-33 ms at a time, and the modules' watchdog tripped; a
-                       # starved physics shows as SIM_LAG (the window is invalid), a starved
-                       # bridge as a FAULT
+  sim_arm: 78          # sim_arm's start-up, and its physics when the bus has its own thread (an
+                       # interface without a file descriptor): below the bridge, since two sim
+                       # threads above it (physics catching up in batches, the CAN thread) kept the
+                       # bridge off both CPUs for 15-33 ms at a time and the modules' watchdog
+                       # tripped; a starved physics shows as SIM_LAG (the window is invalid), a
+                       # starved bridge as a FAULT
   controller: 60
   vision_proc: 60
   rig: 50              # the launcher: its scenario publishes TARGET and scores the run; its

@@ -5,8 +5,12 @@
 
 One loop: physics steps paced against the wall clock (in batches behind a
 render when needed), camera frames and SIM_TRUTH at the camera rates,
-TARGET messages, PROCESS_STATUS at 1 Hz. The emulated modules are served
-on the CAN bus by sim_arm.module_bus.ModuleBus in its own thread.
+TARGET messages, PROCESS_STATUS at 1 Hz, and the emulated modules on the
+CAN bus (sim_arm.module_bus.ModuleBus): the same thread waits on the bus, the
+LCM socket and the next step, and serves the bus between the steps of a
+batch. A second thread for the bus cost the GIL hand-overs and wake-ups of two
+threads (a wake-up costs ~40 µs of CPU on these VMs); only an interface
+without a file descriptor gets one.
 """
 from __future__ import annotations
 
@@ -102,9 +106,6 @@ def main(argv=None) -> int:
     except Exception as exc:
         fail(f"cannot open CAN bus {can_cfg['interface']}:{can_cfg['channel']}: {exc}", 4)
 
-    # The CAN thread must get the GIL within a fraction of a millisecond
-    # while the physics loop runs (default switch interval: 5 ms).
-    sys.setswitchinterval(0.0005)
     stop = Stop()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
@@ -198,8 +199,15 @@ def main(argv=None) -> int:
     lc_fd = lc.fileno()
     gc.collect()
     gc.freeze()        # the world, models and modules live to the end: no full collection scans them
-    realtime.enter(PROGRAM)    # start-up done: FIFO from here (the module-bus thread raises itself above)
-    mbus.start()
+    realtime.enter(PROGRAM)    # start-up done: FIFO from here
+    can_fd = mbus.fileno()
+    if can_fd is None:         # no descriptor to wait on: the bus gets its own thread (it raises itself)
+        # it must get the GIL within a fraction of a millisecond while the physics runs
+        sys.setswitchinterval(0.0005)
+        mbus.start()
+    else:
+        realtime.raise_this_thread("sim_arm_can")   # this thread answers as the modules' hardware does
+    waited_on = [lc_fd] if can_fd is None else [lc_fd, can_fd]
     start = time.monotonic()
     sim.pacer.start(start)
     last_status = start - hb.period
@@ -214,8 +222,10 @@ def main(argv=None) -> int:
             n = sim.pacer.steps_due(wall)
             if sim.pacer.overruns != overruns:
                 publish_lag()
-            if n:
-                sim.step(n)
+            for _ in range(n):
+                sim.step()
+                if can_fd is not None:
+                    mbus.poll(0.0)     # a batch of steps must not keep the modules deaf
             due = sim.due_cameras()
             if due:
                 utime = epoch_utime(sim.sim_time)
@@ -235,9 +245,17 @@ def main(argv=None) -> int:
             if wall - last_status >= hb.period:
                 last_status = wall
                 publish_status(wall)
-            timeout = max(0.0, sim.pacer.next_step_wall() - time.monotonic())
-            readable, _, _ = select.select([lc_fd], [], [], timeout)
-            if readable:
+            wake = sim.pacer.next_step_wall()
+            if can_fd is not None:
+                mbus.poll(0.0)
+                wake = min(wake, mbus.next_send_time())
+            asked = max(0.0, wake - time.monotonic())
+            asleep = time.monotonic()
+            readable, _, _ = select.select(waited_on, [], [], asked)
+            if can_fd is not None:
+                mbus.excuse_absence(time.monotonic() - asleep - asked)
+                mbus.poll(0.0)
+            if lc_fd in readable:
                 lc.handle_timeout(0)
     finally:
         hb.state = rigtypes.process_status_t.FAILED if failure else rigtypes.process_status_t.STOPPING

@@ -3,8 +3,9 @@
     bus = powercube.canbus.open_bus("sim_arm", interface, channel, own_ids=ids.reply_ids())
     modules = [EmulatedModule(j, watchdog_timeout=0.1) for j in rig.joints]
     mbus = ModuleBus(bus, modules, bitrate=1_000_000)   # bitrate=None: no bandwidth model
-    mbus.start()                       # receive thread; or call mbus.poll(timeout) yourself
-    ... physics loop:
+    mbus.start()                       # receive thread; or serve it from your own loop:
+    ... physics loop:                  #   select on mbus.fileno() until mbus.next_send_time(), then
+                                       #   mbus.poll(0); mbus.excuse_absence(overslept)
         with mbus.lock:                # the thread calls module.handle() under this lock
             drives = [m.drive for m in modules]
         step physics
@@ -91,7 +92,7 @@ class ModuleBus:
                 wait = min(wait, self._next_send() - now)
             asleep = self.clock()
             msg = self.bus.recv(timeout=max(0.0, wait))
-            self._excuse_absence(self.clock() - asleep - max(0.0, wait))
+            self.excuse_absence(self.clock() - asleep - max(0.0, wait))
             if msg is not None and self.frame_loss and self._loss_rng.random() < self.frame_loss:
                 self.lost += 1
                 continue
@@ -106,8 +107,20 @@ class ModuleBus:
                 self._send_due()
                 return handled
 
-    def _excuse_absence(self, overslept: float) -> None:
-        """This thread, the highest of the rig, back later than it asked by more than
+    def fileno(self) -> int | None:
+        """The bus's file descriptor, for a caller's select(); None when the interface has none."""
+        try:
+            fd = self.bus.fileno()
+        except NotImplementedError:
+            return None
+        return fd if isinstance(fd, int) and fd >= 0 else None
+
+    def next_send_time(self) -> float:
+        """When (clock s) the next queued reply is due; inf when none is queued."""
+        return self._next_send() if self._due else float("inf")
+
+    def excuse_absence(self, overslept: float) -> None:
+        """The thread serving the bus, the highest of the rig, back later than it asked by more than
         ABSENT_S: the whole machine stalled (measured: 50-110 ms, the kernel's
         real-time budget or the hypervisor), the bridge with it. Excused before
         `heard_until` moves past the stall, so no watchdog judges it as silence."""
