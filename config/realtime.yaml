@@ -13,14 +13,14 @@
 # reports, model training.
 fifo_priority:
   delay_relay: 85      # fault injection only (rig run-distributed --link-delay): it is the network
-  sim_arm_can: 83      # sim_arm's loop once it serves the CAN bus (the physics steps, the emulated
-                       # modules between them): the modules answer as hardware does. One thread
-                       # holds one CPU at most, so the bridge always has the other
+  sim_arm_can: 83      # sim_arm's module-bus thread, where the CAN interface has no file descriptor
+                       # to wait on (udp_multicast and SocketCAN have one: the loop below serves them)
   arm_bridge: 80
-  sim_arm: 78          # sim_arm's start-up, and its physics when the bus has its own thread (an
-                       # interface without a file descriptor): below the bridge, since two sim
-                       # threads above it (physics catching up in batches, the CAN thread) kept the
-                       # bridge off both CPUs for 15-33 ms at a time and the modules' watchdog
+  sim_arm: 78          # sim_arm's loop: the physics steps and the emulated modules between them,
+                       # below the bridge. Above it, joint 2 of vertical2 ran up to 3 deg past the
+                       # bridge's torque-mode wall (test_torque_limit, 2 of 6 runs; 0 of 6 below),
+                       # and a physics thread catching up in batches beside the CAN thread kept the
+                       # bridge off both CPUs for 15-33 ms at a time until the modules' watchdog
                        # tripped; a starved physics shows as SIM_LAG (the window is invalid), a
                        # starved bridge as a FAULT
   controller: 60

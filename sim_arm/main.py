@@ -199,14 +199,15 @@ def main(argv=None) -> int:
     lc_fd = lc.fileno()
     gc.collect()
     gc.freeze()        # the world, models and modules live to the end: no full collection scans them
-    realtime.enter(PROGRAM)    # start-up done: FIFO from here
+    # Start-up done: FIFO from here, below the bridge. The same loop at the modules' own
+    # priority, above the bridge, let joint 2 of vertical2 run up to 3° past the bridge's
+    # torque-mode wall in test_torque_limit (2 of 6 runs; 0 of 6 below it).
+    realtime.enter(PROGRAM)
     can_fd = mbus.fileno()
     if can_fd is None:         # no descriptor to wait on: the bus gets its own thread (it raises itself)
         # it must get the GIL within a fraction of a millisecond while the physics runs
         sys.setswitchinterval(0.0005)
         mbus.start()
-    else:
-        realtime.raise_this_thread("sim_arm_can")   # this thread answers as the modules' hardware does
     waited_on = [lc_fd] if can_fd is None else [lc_fd, can_fd]
     start = time.monotonic()
     sim.pacer.start(start)
