@@ -7,6 +7,7 @@
 #include <string>
 #include <limits>
 #include <stdexcept>
+#include <tuple>
 
 namespace ctrl {
 
@@ -187,12 +188,14 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_
     list.reserve(n);
     for (int j = 0; j < n; ++j) list.emplace_back((model.w[j] - model.w[idx]).norm(), j);
     std::sort(list.begin(), list.end());
+    ranked_.emplace_back();
+    ranked_.back().reserve(n);
+    for (const auto& [dist, j] : list) ranked_.back().push_back({model.w[j], dist, j});
   }
   if (!spacings.empty()) {
     std::nth_element(spacings.begin(), spacings.begin() + spacings.size() / 2, spacings.end());
     spacing_ = std::max(1e-9, spacings[spacings.size() / 2]);
   }
-  scratch_.reserve(n);
   refined_ = refined;
 }
 
@@ -222,37 +225,52 @@ KsomModel KsomServoMap::refined_model() const {
 void KsomServoMap::nearest(const Vec4& u, int start, int k, std::vector<std::pair<double, int>>& out) const {
   const auto& w = model_.w;
   const int n = model_.size();
-  const size_t want = static_cast<size_t>(std::clamp(k + 1, 1, n));
+  const int want = std::clamp(k + 1, 1, n);
   out.clear();
-  if (start < 0 || start >= n) {
+  if (start < 0 || start >= n || want > kMaxNearest) {
     for (int j = 0; j < n; ++j) out.emplace_back((w[j] - u).squaredNorm(), j);
     std::partial_sort(out.begin(), out.begin() + want, out.end());
-    out.resize(want);
+    out.resize(static_cast<size_t>(want));
     examined_ = n;
     return;
   }
+  const int count = nearest_fixed(u, start, want, near_d2_.data(), near_node_.data());
+  for (int i = 0; i < count; ++i) out.emplace_back(near_d2_[i], near_node_[i]);
+}
+
+int KsomServoMap::nearest_fixed(const Vec4& u, int start, int want, double* d2, int* node) const {
   // Anchor: the start node itself (the previous winner: near u at servo rates;
   // any anchor gives the exact result, a far one only a longer scan).
-  const int a = start;
-  const double da = (w[a] - u).norm();
-  int examined = 0;
-  // Any node j among the k+1 nearest has |w_j − u| <= D (the current (k+1)-th
+  const double da = (model_.w[start] - u).norm();
+  int examined = 0, count = 0;
+  // Any node j among the `want` nearest has |w_j − u| <= D (the current want-th
   // distance), so |w_j − w_a| <= D + |u − w_a|: scanning a's list up to that bound is exact.
   // (|w_j − w_a| > da + D  ⇔  |w_j − w_a| > da and (|w_j − w_a| − da)² > D²: no square root.)
-  for (const auto& [dist, j] : by_distance_[a]) {
-    if (out.size() == want && dist > da && (dist - da) * (dist - da) > out.back().first) break;
-    const double d2 = (w[j] - u).squaredNorm();
+  for (const Ranked& r : ranked_[start]) {
+    if (count == want) {
+      const double gap = r.dist - da;
+      if (gap > 0 && gap * gap > d2[want - 1]) break;
+    }
+    const double d = (r.w - u).squaredNorm();
     ++examined;
-    if (out.size() < want) {
-      out.emplace_back(d2, j);
-    } else if (d2 < out.back().first) {
-      out.back() = {d2, j};
+    int i;
+    if (count < want) {
+      i = count++;
+    } else if (d < d2[want - 1]) {
+      i = want - 1;
     } else {
       continue;
     }
-    for (size_t i = out.size() - 1; i > 0 && out[i] < out[i - 1]; --i) std::swap(out[i], out[i - 1]);
+    // ascending by (distance, node), as std::pair orders the brute-force result
+    for (; i > 0 && (d < d2[i - 1] || (d == d2[i - 1] && r.node < node[i - 1])); --i) {
+      d2[i] = d2[i - 1];
+      node[i] = node[i - 1];
+    }
+    d2[i] = d;
+    node[i] = r.node;
   }
   examined_ = examined;
+  return count;
 }
 
 void KsomServoMap::winner_only(const Vec4& u, KsomBlend& out) const {
@@ -269,21 +287,33 @@ double KsomServoMap::kernel(const Vec4& u, int start, const KsomServoOptions& o,
     winner = this->winner(u, start);
     return 0;
   }
-  nearest(u, start, o.neighbours, scratch_);
-  winner = scratch_.front().second;
+  const int n = model_.size();
+  const int k = std::clamp(o.neighbours, 1, std::min(n, kMaxNearest - 1));
+  double* d2 = near_d2_.data();
+  int* node = near_node_.data();
+  int found;
+  if (start < 0 || start >= n) {
+    std::vector<std::pair<double, int>> all;
+    nearest(u, -1, k, all);
+    found = static_cast<int>(all.size());
+    for (int i = 0; i < found; ++i) std::tie(d2[i], node[i]) = all[static_cast<size_t>(i)];
+  } else {
+    found = nearest_fixed(u, start, std::min(k + 1, n), d2, node);
+  }
+  winner = node[0];
   const double rho = o.rho * spacing_;
   const double c = -1 / (2 * rho * rho);
-  const size_t k = std::min<size_t>({scratch_.size(), static_cast<size_t>(std::max(1, o.neighbours)), 64});
-  const double base = scratch_.size() > k ? std::exp(c * scratch_[k].first) : 0.0;
-  // The kernel of all k nodes at once (Eigen's vectorised exp; no heap: k <= 64).
-  Eigen::Array<double, Eigen::Dynamic, 1, 0, 65, 1> weights(static_cast<Eigen::Index>(k));
-  for (size_t i = 0; i < k; ++i) weights[static_cast<Eigen::Index>(i)] = c * scratch_[i].first;
-  weights = weights.exp() - base;
+  const int used = std::min(found, k);
+  // The kernel of the k nodes and the (k+1)-th (its zero) at once: Eigen's vectorised exp, no heap.
+  Eigen::Array<double, Eigen::Dynamic, 1, 0, kMaxNearest, 1> weights(static_cast<Eigen::Index>(found));
+  for (int i = 0; i < found; ++i) weights[i] = c * d2[i];
+  weights = weights.exp();
+  const double base = found > used ? weights[used] : 0.0;
   double s = 0;
-  for (size_t i = 0; i < k; ++i) {
-    const double h = weights[static_cast<Eigen::Index>(i)];
+  for (int i = 0; i < used; ++i) {
+    const double h = weights[i] - base;
     if (h <= 0) continue;
-    kernel_nodes_[kernel_count_] = scratch_[i].second;
+    kernel_nodes_[kernel_count_] = node[i];
     kernel_h_[kernel_count_++] = h;
     s += h;
   }

@@ -74,6 +74,29 @@ TEST(KsomServoMap, NearestNodesAreExactFromAnyStart) {
   }
 }
 
+// The continuous blend reads the same nodes and weights whether its search is
+// warm-started (the servo) or brute force (no previous winner).
+TEST(KsomServoMap, ContinuousBlendIsTheSameFromAnyStart) {
+  const KsomModel m = jittered_model(3);
+  const KsomServoMap map(m, 0.5);
+  KsomServoOptions cont;
+  cont.continuous = true;
+  cont.neighbours = 8;
+  cont.null_gain = 1;
+  Prng prng(6);
+  KsomBlend warm, brute;
+  for (int n = 0; n < 300; ++n) {
+    Vec4 u(prng.uniform(0, 260), prng.uniform(0, 200), prng.uniform(0, 300), prng.uniform(0, 150));
+    const int start = static_cast<int>(prng.uniform(0, m.size()));
+    map.blend(u, start, cont, warm);
+    map.blend(u, -1, cont, brute);
+    ASSERT_EQ(warm.winner, brute.winner);
+    ASSERT_EQ(warm.nodes, brute.nodes);
+    EXPECT_LT((warm.A - brute.A).norm(), 1e-12 * brute.A.norm());
+    EXPECT_LT((warm.theta_map - brute.theta_map).norm(), 1e-12 * (1 + brute.theta_map.norm()));
+  }
+}
+
 // Across every winner change on random segments, a 0.01 px step changes the
 // continuous Ā by less than 0.5 % (stated bound; the map's spacing is ~40 px),
 // while the paper-literal Ā jumps by more than 10 % at most of them.

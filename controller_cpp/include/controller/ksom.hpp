@@ -266,9 +266,22 @@ class KsomServoMap {
   std::vector<std::vector<int>> lattice_neighbours_;
   // For each node: all nodes sorted by centre distance, with that distance.
   std::vector<std::vector<std::pair<double, int>>> by_distance_;
+  // The same lists as the k-nearest scan reads them: each node's centre beside its
+  // distance, so a step walks one contiguous array (the indirection through w cost
+  // a third of the scan).
+  struct Ranked {
+    Vec4 w;
+    double dist;
+    int node;
+  };
+  std::vector<std::vector<Ranked>> ranked_;
+  static constexpr int kMaxNearest = 65;
+  // The warm-started exact scan of nearest() into fixed arrays (ascending); returns the count.
+  int nearest_fixed(const Vec4& u, int start, int want, double* d2, int* node) const;
+  mutable std::array<double, kMaxNearest> near_d2_{};
+  mutable std::array<int, kMaxNearest> near_node_{};
   double spacing_ = 1;
   mutable int examined_ = 0;
-  mutable std::vector<std::pair<double, int>> scratch_;
   // kernel(): nodes and weights of the last blend (no heap: at most 64 nodes).
   mutable std::array<int, 64> kernel_nodes_{};
   mutable std::array<double, 64> kernel_h_{};
