@@ -226,7 +226,7 @@ def main(argv=None) -> int:
             for _ in range(n):
                 sim.step()
                 if can_fd is not None:
-                    mbus.poll(0.0)     # a batch of steps must not keep the modules deaf
+                    mbus.serve()       # a batch of steps must not keep the modules deaf
             due = sim.due_cameras()
             if due:
                 utime = epoch_utime(sim.sim_time)
@@ -248,14 +248,12 @@ def main(argv=None) -> int:
                 publish_status(wall)
             wake = sim.pacer.next_step_wall()
             if can_fd is not None:
-                mbus.poll(0.0)
+                mbus.serve()
                 wake = min(wake, mbus.next_send_time())
             asked = max(0.0, wake - time.monotonic())
-            asleep = time.monotonic()
             readable, _, _ = select.select(waited_on, [], [], asked)
             if can_fd is not None:
-                mbus.excuse_absence(time.monotonic() - asleep - asked)
-                mbus.poll(0.0)
+                mbus.serve(slept=asked)
             if lc_fd in readable:
                 lc.handle_timeout(0)
     finally:

@@ -4,8 +4,8 @@
     modules = [EmulatedModule(j, watchdog_timeout=0.1) for j in rig.joints]
     mbus = ModuleBus(bus, modules, bitrate=1_000_000)   # bitrate=None: no bandwidth model
     mbus.start()                       # receive thread; or serve it from your own loop:
-    ... physics loop:                  #   select on mbus.fileno() until mbus.next_send_time(), then
-                                       #   mbus.poll(0); mbus.excuse_absence(overslept)
+    ... physics loop:                  #   mbus.serve() between steps; select on mbus.fileno()
+                                       #   until mbus.next_send_time(); mbus.serve(slept=asked)
         with mbus.lock:                # the thread calls module.handle() under this lock
             drives = [m.drive for m in modules]
         step physics
@@ -78,6 +78,7 @@ class ModuleBus:
         self._stop = threading.Event()
         self.absences = 0            # times this thread was off the CPU longer than ABSENT_S
         self.absent_s = 0.0          # the longest of them, s
+        self._served_at: float | None = None   # end of the last serve()
 
     # ------------------------------------------------------------ loop
     def poll(self, timeout: float = 0.0) -> int:
@@ -106,6 +107,17 @@ class ModuleBus:
             if self.clock() >= end:
                 self._send_due()
                 return handled
+
+    def serve(self, slept: float = 0.0) -> int:
+        """poll(0) for a caller's own loop, which calls it between any two pieces of its
+        work: back here later than the last serve() plus `slept` (the time the loop asked
+        to wait since) by more than ABSENT_S, the whole machine stalled, wherever in the
+        loop it was, and that time is excused before the bus is read."""
+        if self._served_at is not None:
+            self.excuse_absence(self.clock() - self._served_at - slept)
+        handled = self.poll(0.0)
+        self._served_at = self.clock()
+        return handled
 
     def fileno(self) -> int | None:
         """The bus's file descriptor, for a caller's select(); None when the interface has none."""

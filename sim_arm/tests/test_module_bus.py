@@ -193,3 +193,36 @@ def test_bandwidth_model_spaces_replies_as_the_wire_would():
     finally:
         server.shutdown()
         client.shutdown()
+
+
+def test_serve_excuses_a_stall_anywhere_in_the_callers_loop():
+    """A loop that serves the bus between its pieces of work: a stall of the whole
+    machine while it was working (not waiting) is excused like one in its wait, and a
+    loop that is merely busy for less than ABSENT_S, or that asked to wait, is not."""
+    from sim_arm.module_bus import ABSENT_S
+    server, client = udp_bus(43204), udp_bus(43204)
+    now = [100.0]
+    rig = load_rig("vertical2")
+    modules = [EmulatedModule(j, watchdog_timeout=0.1) for j in rig.joints]
+    mbus = ModuleBus(server, modules, clock=lambda: now[0])
+    try:
+        mbus.serve()
+        now[0] += 0.005                      # one piece of work
+        mbus.serve()
+        now[0] += 0.5                        # a wait the loop asked for
+        mbus.serve(slept=0.5)
+        assert mbus.absences == 0
+        before = modules[0]._last_refresh
+        now[0] += 0.004 + ABSENT_S + 0.07    # a physics step, and the machine gone for the rest
+        mbus.serve()
+        # the whole gap since the last serve is excused (the step's 4 ms with it: the bus
+        # was not read meanwhile either)
+        assert mbus.absences == 1
+        assert mbus.absent_s == pytest.approx(0.094, abs=1e-9)
+        assert modules[0]._last_refresh == pytest.approx(before + 0.094, abs=1e-9)
+        now[0] += 0.3                        # asked to wait 0.2 s, back 0.1 s late
+        mbus.serve(slept=0.2)
+        assert mbus.absences == 2 and modules[0]._last_refresh == pytest.approx(before + 0.194, abs=1e-9)
+    finally:
+        server.shutdown()
+        client.shutdown()
