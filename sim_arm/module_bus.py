@@ -132,10 +132,11 @@ class ModuleBus:
         return self._next_send() if self._due else float("inf")
 
     def excuse_absence(self, overslept: float) -> None:
-        """The thread serving the bus, the highest of the rig, back later than it asked by more than
-        ABSENT_S: the whole machine stalled (measured: 50-110 ms, the kernel's
-        real-time budget or the hypervisor), the bridge with it. Excused before
-        `heard_until` moves past the stall, so no watchdog judges it as silence."""
+        """The thread serving the bus back later than it asked by more than ABSENT_S:
+        the machine stalled it (measured: 50-110 ms, the kernel's real-time budget or
+        the hypervisor); a real module, which never stops, would not have been away.
+        Excused before `heard_until` moves past the stall, so no watchdog judges it as
+        silence."""
         if overslept <= ABSENT_S:
             return
         self.absences += 1
