@@ -1,7 +1,7 @@
 """Camera rendering in a child process.
 
 TinyRenderer holds the Python GIL for the 4–10 ms of a frame; in the
-simulator process that would stall the CAN thread serving the emulated
+simulator process that would stall the loop serving the emulated
 modules (reply latency p99 ~15 ms measured with rendering in-process). The
 worker keeps its own pybullet copy of the scene (kinematics only: it sets
 the joints of each Snapshot), renders and publishes the images on LCM. At

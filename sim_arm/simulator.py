@@ -4,8 +4,8 @@ No bus or LCM I/O here (sim_arm.main does that): the core steps the
 physics, renders images into rig.image_t messages, builds rig.sim_truth_t
 and takes TARGET messages, so tests drive it directly.
 
-Per physics step, under the module lock (the CAN thread of ModuleBus calls
-module.handle() under the same lock): read each module's `drive`; command
+Per physics step, under the module lock (ModuleBus calls module.handle()
+under the same lock, from sim_arm's loop or its own thread): read each module's `drive`; command
 pybullet (velocity -> VELOCITY_CONTROL with the module's limited velocity,
 current -> TORQUE_CONTROL with k_t·I, hold -> VELOCITY_CONTROL to zero with
 the brake torque); step; feed the measured joint back with module.update().

@@ -3,7 +3,7 @@
 The launcher starts a listed process as `chrt -f PRIORITY ...`, so every
 thread it creates inherits SCHED_FIFO; a process lowers what must not run
 at that priority (the simulator's render worker) and raises what must run
-above it (the simulator's CAN thread). The processes listed under
+above it (the simulator's CAN thread, where the bus needs a thread of its own). The processes listed under
 `after_start_up` start SCHED_OTHER instead, with RIG_REALTIME=1 in their
 environment, and raise themselves (`enter`) once their start-up is done:
 seconds of imports and model loading at FIFO priority would fill a CPU's
