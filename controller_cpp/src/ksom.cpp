@@ -165,7 +165,6 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_
   offset_.resize(n);
   pinv_.resize(n);
   lattice_neighbours_.resize(n);
-  by_distance_.resize(n);
   std::vector<double> spacings;
   for (int idx = 0; idx < n; ++idx) {
     coarse_[idx] = w_inv_sqrt_.asDiagonal() * blended_a(model, idx, servo_sigma);
@@ -184,7 +183,7 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_
         lattice_neighbours_[idx].push_back(j);
         if (j > idx) spacings.push_back((model.w[j] - model.w[idx]).norm());
       }
-    auto& list = by_distance_[idx];
+    std::vector<std::pair<double, int>> list;
     list.reserve(n);
     for (int j = 0; j < n; ++j) list.emplace_back((model.w[j] - model.w[idx]).norm(), j);
     std::sort(list.begin(), list.end());
@@ -450,10 +449,11 @@ int KsomServoMap::winner(const Vec4& u, int start) const {
   const double radius = 2 * std::sqrt(d_cur) * (1 + 1e-12) + 1e-12;
   int best = cur;
   double best_d = d_cur;
-  for (const auto& [dist, j] : by_distance_[cur]) {
-    if (dist > radius) break;
+  for (const Ranked& r : ranked_[cur]) {
+    if (r.dist > radius) break;
+    const int j = r.node;
     if (j == cur) continue;
-    const double d = (w[j] - u).squaredNorm();
+    const double d = (r.w - u).squaredNorm();
     ++examined_;
     if (d < best_d || (d == best_d && j < best)) {
       best_d = d;

@@ -264,11 +264,9 @@ class KsomServoMap {
   std::vector<Vec6> offset_;
   std::vector<Eigen::Matrix<double, 4, 6>> pinv_;
   std::vector<std::vector<int>> lattice_neighbours_;
-  // For each node: all nodes sorted by centre distance, with that distance.
-  std::vector<std::vector<std::pair<double, int>>> by_distance_;
-  // The same lists as the k-nearest scan reads them: each node's centre beside its
-  // distance, so a step walks one contiguous array (the indirection through w cost
-  // a third of the scan).
+  // For each node: all nodes sorted by centre distance, each with that distance and its
+  // centre, so a search walks one contiguous array (the indirection through w cost a
+  // third of the k-nearest scan).
   struct Ranked {
     Vec4 w;
     double dist;
