@@ -71,6 +71,12 @@ powercube7:
       # left positioning at 0.1-0.3 px after 10 s (a slow mode: the PI pole near -K_i/Kp and the
       # pull's leak through the map's inexact null space); gated, 0.015 px.
       motion_gate_px_s: 2.0
+      # px, > 0: at a still target the pull fades with the error instead, full at |e| = this (the gate
+      # becomes min(1, |u̇_t| / motion_gate_px_s + |e| / this)); 0: the gate above, full from
+      # motion_gate_px_s / kp = 0.33 px on, where the pull's leak held min-norm seed 2 0.62 px off a still
+      # target (kinematic study; 0.14 px at 1, tracking unchanged; 3 and 10 position better and track
+      # worse). controller_cpp/README.md, "Motion gates"; controller_cpp/bench/RESULTS.md.
+      pull_full_error_px: 1.0
     # On-line refinement of the servo map while servoing (`controller --learn FILE`,
     # `rig run --learn FILE`; off otherwise): seed 1's Eq. (27) step with measured
     # pairs — Δu of the tip features between two images, Δθ of the joints at those

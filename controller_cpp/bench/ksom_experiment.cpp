@@ -310,6 +310,10 @@ int main(int argc, char** argv) {
     for (int c : {0, 2}) add(std::to_string(c) + " leak corrections", [c](KsomServoOptions& o) { o.null_corrections = c; });
     for (double ki : {0.3, 3.0, 6.0, 9.0}) add("K_i = " + fmt(ki, false), [ki](KsomServoOptions& o) { o.integral_gain = ki; });
     add("integral without leak", [](KsomServoOptions& o) { o.integral_leak_s = 0; });
+    add("pull gated by |u̇_t + kp e| (pull_full_error_px 0)", [](KsomServoOptions& o) { o.pull_full_error_px = 0; });
+    for (double px : {1.0, 3.0, 10.0})
+      add("pull fades with the error, full at " + fmt(px, false) + " px",
+          [px](KsomServoOptions& o) { o.pull_full_error_px = px; });
   }
 
   if (!laws_opt.empty())

@@ -43,7 +43,10 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options,
   auto gate = [&](double speed) {
     return options.motion_gate_px_s > 0 ? std::min(1.0, speed / options.motion_gate_px_s) : 1.0;
   };
-  const double pull_gate = gate(v.norm());
+  const double pull_gate =
+      options.pull_full_error_px > 0 && options.motion_gate_px_s > 0
+          ? std::min(1.0, udot_t.norm() / options.motion_gate_px_s + e.norm() / options.pull_full_error_px)
+          : gate(v.norm());
   if (integral && options.integral_gain > 0) {
     const double g = gate(udot_t.norm());
     if (options.integral_leak_s > 0) *integral *= std::max(0.0, 1 - dt / options.integral_leak_s);

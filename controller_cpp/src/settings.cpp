@@ -99,6 +99,10 @@ std::string describe(const KsomServoOptions& o) {
   if (o.motion_gate_px_s > 0 && (o.null_gain > 0 || o.integral_gain > 0)) {
     std::snprintf(b, sizeof b, ", gated by the motion (full at %.3g px/s)", o.motion_gate_px_s);
     out += b;
+    if (o.null_gain > 0 && o.pull_full_error_px > 0) {
+      std::snprintf(b, sizeof b, ", the pull at a still target by the error (full at %.3g px)", o.pull_full_error_px);
+      out += b;
+    }
   }
   if (o.delay_compensation) out += ", feature delay compensated (Ḡ·Δθ since the image)";
   return out;
@@ -149,6 +153,8 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   o.delay_compensation = get<bool>(sv, "delay_compensation", wsv);
   o.motion_gate_px_s = get<double>(sv, "motion_gate_px_s", wsv);
   if (o.motion_gate_px_s < 0) fail(wsv + ".motion_gate_px_s", "must be >= 0");
+  o.pull_full_error_px = get<double>(sv, "pull_full_error_px", wsv);
+  if (o.pull_full_error_px < 0) fail(wsv + ".pull_full_error_px", "must be >= 0");
   if (o.integral_gain < 0 || o.integral_leak_s < 0 || o.integral_limit <= 0)
     fail(wsv, "integral_gain, integral_leak_s must be >= 0, integral_limit > 0");
   if (o.null_corrections < 0 || o.null_corrections > 4) fail(wsv + ".null_corrections", "must be 0..4");

@@ -294,5 +294,45 @@ TEST(KsomLaw, DelayCompensationHoldsAGainTheLateLoopCannot) {
   EXPECT_LT(compensated, 0.05);
 }
 
+// The still-target equilibrium: with a map whose inverse is off (each Ā_γ 30 % wrong, as
+// a poorly trained seed's), the map's projector is not the arm's null space, so the pull
+// towards θ_map leaks a task velocity ∝ K_n. Gated by |kp ê| (full from 0.33 px on) it
+// holds the P law off a still target; fading with |ê| it cannot (pull_full_error_px).
+TEST(KsomLaw, PullFadingWithTheErrorLetsAStillTargetBeReached) {
+  IdealMap ideal(1.0);
+  Prng prng(5);
+  for (Mat64& a : ideal.model.A) {
+    Mat64 noise;
+    for (int i = 0; i < 24; ++i) noise.data()[i] = prng.normal();
+    a += 0.3 * a.norm() / noise.norm() * noise;
+  }
+  // The coarse move elsewhere than the target's configuration: the pull has work to do.
+  for (Vec6& th : ideal.model.theta) th += Vec6(0.15, -0.1, 0.2, 0.1, -0.15, 0.1);
+  const KsomServoMap map(ideal.model, 0.05);
+  const Eigen::Vector3d goal(0.05, 0.6, 0.15);
+  const Vec6 start = joints_for_point(ideal.fwd, Eigen::Vector3d(-0.05, 0.55, 0.1), ideal.rig.powercube7.home.head<6>());
+  auto final_error = [&](double pull_full_error_px) {
+    KsomServoOptions o;
+    o.continuous = true;
+    o.neighbours = 8;
+    o.null_gain = 3;
+    o.null_corrections = 2;
+    o.motion_gate_px_s = 2;
+    o.pull_full_error_px = pull_full_error_px;
+    int winner = -1;
+    auto law = [&](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) {
+      const KsomLawOutput out = ksom_law(map, o, uc, ut, ud, 6.0, winner, &q);
+      winner = out.winner;
+      return out.qdot;
+    };
+    const ServoRun run = run_servo(ideal.fwd, start, [&](double) { return goal; }, law, 1.0 / 30, 600, PlantOptions{});
+    return run.error_px.back();
+  };
+  const double gated = final_error(0), fading = final_error(3);
+  std::printf("still target after 20 s: %.4f px gated by |kp e|, %.4f px fading with |e|\n", gated, fading);
+  EXPECT_GT(gated, 0.5);   // measured 1.61 px
+  EXPECT_LT(fading, 0.01);  // measured 4e-13 px
+}
+
 }  // namespace
 }  // namespace ctrl

@@ -157,6 +157,13 @@ struct KsomServoOptions {
   // map's inexact null space) and ended at 0.1–0.3 px; gated 0.015 px. Gating
   // the pull by |u̇_t| too left it off in the approach: the line then 10.8 mm.
   double motion_gate_px_s = 0;
+  // > 0: the pull's gate is min(1, |u̇_t| / motion_gate_px_s + |ê| / pull_full_error_px) instead, so
+  // that at a still target it fades with the error. Gated as above the pull is full from
+  // |ê| = motion_gate_px_s / kp (0.33 px) on, and its leak through the map's inexact null space (a
+  // task velocity ∝ K_n) balances the P term off the target: seeds 2 and 3 of the min-norm map held
+  // a still target 1–2 px off. Fading with |ê|, the leak is O(|ê|) like the P term and the target is
+  // reached. 0: the gate above.
+  double pull_full_error_px = 0;
 };
 
 // On-line refinement of the servo map while servoing (issue 14; seed 1's
