@@ -77,6 +77,12 @@ powercube7:
       # target (kinematic study; 0.14 px at 1, tracking unchanged; 3 and 10 position better and track
       # worse). controller_cpp/README.md, "Motion gates"; controller_cpp/bench/RESULTS.md.
       pull_full_error_px: 1.0
+      # px, > 0: far from the target the joints move to the map's coarse move for it, θ̇ = kp (θ_map(u_t) − θ)
+      # (seed 1's Eq. 28), all of it from this error on, blended into the visual law down to half of it;
+      # 0: off. Kinematic study, 5 seeds: no approach from home lost (before: min-norm line worst 980 mm,
+      # rpos3 252 px; weighted line 286 mm), min-norm line median 1.10 -> 0.76 mm (0.47 at 80 px, but at
+      # 80 the rig's seed-3 line went 0.33-0.34 -> 0.35-0.38 mm; at 160 it stays 0.33).
+      coarse_approach_px: 160
     # On-line refinement of the servo map while servoing (`controller --learn FILE`,
     # `rig run --learn FILE`; off otherwise): seed 1's Eq. (27) step with measured
     # pairs — Δu of the tip features between two images, Δθ of the joints at those

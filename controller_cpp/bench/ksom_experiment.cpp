@@ -311,6 +311,8 @@ int main(int argc, char** argv) {
     for (double ki : {0.3, 3.0, 6.0, 9.0}) add("K_i = " + fmt(ki, false), [ki](KsomServoOptions& o) { o.integral_gain = ki; });
     add("integral without leak", [](KsomServoOptions& o) { o.integral_leak_s = 0; });
     add("pull gated by |u̇_t + kp e| (pull_full_error_px 0)", [](KsomServoOptions& o) { o.pull_full_error_px = 0; });
+    for (double px : {40.0, 80.0, 160.0})
+      add("coarse approach from " + fmt(px, false) + " px", [px](KsomServoOptions& o) { o.coarse_approach_px = px; });
     for (double px : {1.0, 3.0, 10.0})
       add("pull fades with the error, full at " + fmt(px, false) + " px",
           [px](KsomServoOptions& o) { o.pull_full_error_px = px; });

@@ -56,6 +56,16 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options,
   out.qdot.noalias() = b.A * v;
   if (pull && pull_gate > 0)
     out.qdot.noalias() += pull_gate * options.null_gain * b.null_step(b.theta_map - *q, options.null_corrections);
+  if (q && options.coarse_approach_px > 0) {
+    const double c = std::clamp(2 * e.norm() / options.coarse_approach_px - 1, 0.0, 1.0);
+    if (c > 0) {
+      KsomServoOptions at_target = o;
+      at_target.null_gain = 1;   // θ_map is blended only with the pull
+      KsomBlend bt;
+      map.blend(u_t, b.winner, at_target, bt);
+      out.qdot = (1 - c) * out.qdot + c * kp * (bt.theta_map - *q);
+    }
+  }
   return out;
 }
 

@@ -105,6 +105,11 @@ std::string describe(const KsomServoOptions& o) {
     }
   }
   if (o.delay_compensation) out += ", feature delay compensated (Ḡ·Δθ since the image)";
+  if (o.coarse_approach_px > 0) {
+    std::snprintf(b, sizeof b, ", the coarse move θ_map(u_t) from %.3g px error on (blended from %.3g px)",
+                  o.coarse_approach_px, o.coarse_approach_px / 2);
+    out += b;
+  }
   return out;
 }
 
@@ -155,6 +160,8 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   if (o.motion_gate_px_s < 0) fail(wsv + ".motion_gate_px_s", "must be >= 0");
   o.pull_full_error_px = get<double>(sv, "pull_full_error_px", wsv);
   if (o.pull_full_error_px < 0) fail(wsv + ".pull_full_error_px", "must be >= 0");
+  o.coarse_approach_px = get<double>(sv, "coarse_approach_px", wsv);
+  if (o.coarse_approach_px < 0) fail(wsv + ".coarse_approach_px", "must be >= 0");
   if (o.integral_gain < 0 || o.integral_leak_s < 0 || o.integral_limit <= 0)
     fail(wsv, "integral_gain, integral_leak_s must be >= 0, integral_limit > 0");
   if (o.null_corrections < 0 || o.null_corrections > 4) fail(wsv + ".null_corrections", "must be 0..4");

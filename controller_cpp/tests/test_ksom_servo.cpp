@@ -334,5 +334,59 @@ TEST(KsomLaw, PullFadingWithTheErrorLetsAStillTargetBeReached) {
   EXPECT_LT(fading, 0.01);  // measured 4e-13 px
 }
 
+// The coarse approach: far from the target the command is the joint move to the map's
+// coarse move for the target, kp (θ_map(u_t) − θ); near it the visual law untouched.
+TEST(KsomLaw, CoarseApproachFarFromTheTargetIsTheMapsCoarseMove) {
+  IdealMap ideal(1.0);
+  const KsomServoMap map(ideal.model, 0.05);
+  KsomServoOptions visual;
+  visual.continuous = true;
+  visual.null_gain = 3;
+  KsomServoOptions coarse = visual;
+  coarse.coarse_approach_px = 80;
+  const Vec6 q = ideal.model.theta[12];
+  const Vec4 uc = ideal.fwd(q);
+  Prng prng(3);
+  for (double distance : {10.0, 39.0, 60.0, 80.0, 200.0}) {
+    Vec4 dir;
+    for (int i = 0; i < 4; ++i) dir[i] = prng.normal();
+    const Vec4 ut = uc + distance * dir / dir.norm();
+    const Vec6 law = ksom_law(map, visual, uc, ut, Vec4::Zero(), 6.0, -1, &q).qdot;
+    const Vec6 got = ksom_law(map, coarse, uc, ut, Vec4::Zero(), 6.0, -1, &q).qdot;
+    KsomBlend at_target;
+    map.blend(ut, -1, visual, at_target);
+    const Vec6 move = 6.0 * (at_target.theta_map - q);
+    const double c = std::clamp(2 * distance / 80 - 1, 0.0, 1.0);
+    EXPECT_LT((got - ((1 - c) * law + c * move)).norm(), 1e-12 * (1 + move.norm())) << distance << " px";
+    if (distance < 40) {
+      EXPECT_EQ(got, law);
+    }
+  }
+}
+
+// From home to a far target (145 px; the coarse move alone above 80 px) on the ideal map:
+// the hand-over from the coarse move to the visual law does not stall. Measured: 0.0014 px
+// after 10 s, the same as the visual law alone on this map (where the two differ is a map
+// whose Ā is poor far from the target: bench/RESULTS.md).
+TEST(KsomLaw, CoarseApproachHandsOverToTheVisualLaw) {
+  IdealMap ideal(1.0);
+  const KsomServoMap map(ideal.model, 0.05);
+  KsomServoOptions o;
+  o.continuous = true;
+  o.null_gain = 3;
+  o.coarse_approach_px = 80;
+  int winner = -1;
+  auto law = [&](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) {
+    const KsomLawOutput out = ksom_law(map, o, uc, ut, ud, 6.0, winner, &q);
+    winner = out.winner;
+    return out.qdot;
+  };
+  const Eigen::Vector3d goal(-0.25, 0.6, 0.0);
+  const Vec6 home = ideal.rig.powercube7.home.head<6>();
+  const ServoRun run = run_servo(ideal.fwd, home, [&](double) { return goal; }, law, 1.0 / 30, 300, PlantOptions{});
+  EXPECT_GT(run.error_px.front(), o.coarse_approach_px);
+  EXPECT_LT(run.error_px.back(), 0.01);
+}
+
 }  // namespace
 }  // namespace ctrl

@@ -64,8 +64,10 @@ class KsomLaw final : public ArmLaw {
 
   KsomLaw(std::unique_ptr<KsomModel> model, double servo_sigma, const KsomServoOptions& options, double kp,
           const KsomLearning& learning = {});
-  // The null-space pull and the delay compensation work on the measured joints.
-  bool needs_joints() const override { return options_.null_gain > 0 || options_.delay_compensation; }
+  // The null-space pull, the delay compensation and the coarse approach work on the measured joints.
+  bool needs_joints() const override {
+    return options_.null_gain > 0 || options_.delay_compensation || options_.coarse_approach_px > 0;
+  }
   ArmStep step(const ArmSample& x) override;
   void hold() override;
   // The model with the refined servo map (for save_model), and the refinement's counts.

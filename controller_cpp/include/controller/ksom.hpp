@@ -164,6 +164,11 @@ struct KsomServoOptions {
   // a still target 1–2 px off. Fading with |ê|, the leak is O(|ê|) like the P term and the target is
   // reached. 0: the gate above.
   double pull_full_error_px = 0;
+  // > 0: far from the target the law moves the joints towards the map's coarse move for the
+  // target, θ̇ = kp (θ_map(u_t) − θ) (seed 1's Eq. 28 as the approach), blended with the visual
+  // law by c = clamp(|ê| / coarse_approach_px × 2 − 1, 0, 1): all coarse from this error on,
+  // all visual below half of it. Needs the measured joints. 0: off.
+  double coarse_approach_px = 0;
 };
 
 // On-line refinement of the servo map while servoing (issue 14; seed 1's
