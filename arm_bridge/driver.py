@@ -29,6 +29,7 @@ from powercube import ids
 TX, RX = 1, 2
 MAX_OVERDUE = 256                  # timed-out requests remembered for their late replies
 MAX_LATE = 64                      # late replies kept for the caller between two take_late()
+DRAIN_MAX_FRAMES = 1000            # per drain(); 1 Mbit/s carries ~9 frames per 1 ms cycle
 HOMING_POLL_S = 0.01               # state word read this often while the modules home
 
 
@@ -77,6 +78,19 @@ class PowerCubeDriver:
         if self.on_frame:
             self.on_frame(TX, msg)
 
+    def _is_reply(self, msg: can.Message) -> bool:
+        """Count (and mirror) one frame read; True for a reply frame, False for a frame skipped."""
+        if ids.is_reply_id(msg.arbitration_id):
+            self.received += 1
+            if self.on_frame:
+                self.on_frame(RX, msg)
+            return True
+        if not ids.is_host_id(msg.arbitration_id) or msg.is_error_frame or msg.is_remote_frame:
+            self.foreign += 1
+            if self.on_frame:
+                self.on_frame(RX, msg)
+        return False
+
     def receive(self, timeout: float) -> can.Message | None:
         """Next reply frame within `timeout` s (own echoes and other ids skipped)."""
         end = self.clock() + timeout
@@ -84,15 +98,8 @@ class PowerCubeDriver:
             msg = self.bus.recv(timeout=max(0.0, end - self.clock()))
             if msg is None:
                 return None
-            if ids.is_reply_id(msg.arbitration_id):
-                self.received += 1
-                if self.on_frame:
-                    self.on_frame(RX, msg)
+            if self._is_reply(msg):
                 return msg
-            if not ids.is_host_id(msg.arbitration_id) or msg.is_error_frame or msg.is_remote_frame:
-                self.foreign += 1
-                if self.on_frame:
-                    self.on_frame(RX, msg)
             if self.clock() >= end:
                 return None
 
@@ -171,9 +178,18 @@ class PowerCubeDriver:
         return None
 
     def drain(self) -> None:
-        """Read whatever replies are queued (late ones), without waiting."""
-        while (msg := self.receive(0.0)) is not None:
-            self._stray(msg)
+        """Read every frame queued now, without waiting: the replies among them are late
+        ones (`late`). A frame that is not a reply (another node's, an error frame, an
+        unfiltered echo) is skipped, not the end: replies left queued behind it would
+        be matched as the next exchange's acks, cycle after cycle (a backlog that never
+        shrank, positions 100-200 ms old, in the bridge harness before its echo filter).
+        At most DRAIN_MAX_FRAMES, so a flooded bus cannot hold the cycle."""
+        for _ in range(DRAIN_MAX_FRAMES):
+            msg = self.bus.recv(timeout=0.0)
+            if msg is None:
+                return
+            if self._is_reply(msg):
+                self._stray(msg)
 
     # ------------------------------------------------------------ startup
     def startup(self, joints, settings, log=print) -> list[ModuleInfo]:

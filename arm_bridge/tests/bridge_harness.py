@@ -18,6 +18,7 @@ import rig
 from arm_bridge.bridge import Bridge
 from arm_bridge.safety import Settings
 from powercube import codec as c
+from powercube import echo_filter, ids
 from powercube.canbus import enlarge_receive_buffer
 from rigcommon import realtime
 from rigcommon.config import channel, load_rig, process_config
@@ -31,9 +32,17 @@ sys.setswitchinterval(0.0002)
 _ports = itertools.count(43300)
 
 
-def udp_bus(port: int):
+def udp_bus(port: int, own_ids):
+    """A bus opened as arm_bridge and sim_arm open theirs (powercube.canbus.open_bus,
+    `own_ids`): the echoes of its own side's frames dropped in the kernel. Without
+    that filter each side here read all 5 frames of a vertical2 cycle (3 requests,
+    2 acks), not only the other side's, in one interpreter (and, until drain() skipped
+    frames that are not replies, the bridge's drain() stopped at its first own echo,
+    so old acks stayed queued and each cycle's exchange took one cycle's worth of
+    them as its acks: a backlog that never shrank, positions 100-200 ms old, STALE)."""
     bus = can.Bus(interface="udp_multicast", channel=GROUP, port=port, fd=False)
     enlarge_receive_buffer(bus)
+    echo_filter.attach(bus, own_ids)
     return bus
 
 
@@ -74,7 +83,7 @@ class Harness:
         self.rig = load_rig(rig_name)
         port = next(_ports)
         self.url = f"udpm://239.255.76.67:{7700 + port % 100}?ttl=0&recv_buf_size=2097152"
-        self.server, self.bus = udp_bus(port), udp_bus(port)
+        self.server, self.bus = udp_bus(port, ids.reply_ids()), udp_bus(port, ids.host_ids())
         n = len(self.rig.joints)
         start = start if start is not None else [0.0] * n
         self.modules = modules or [EmulatedModule(j, watchdog_timeout=module_watchdog, position=q)
@@ -116,6 +125,12 @@ class Harness:
 
     def __enter__(self):
         self.mbus.start()
+        # The modules' thread at sim_arm's CAN-thread priority (sim_arm_can in
+        # config/realtime.yaml, sim_arm's service where its bus has no descriptor).
+        # ModuleBus's thread raises itself only in a FIFO process, which this is not:
+        # left SCHED_OTHER, it lost the one GIL to the FIFO bridge it serves and read
+        # the bridge's requests 100-700 ms late (the joints then followed old commands).
+        realtime.raise_thread(self.mbus._thread.native_id, "sim_arm_can")
         self.joints.start()
         self.bridge.start()
         self.thread.start()

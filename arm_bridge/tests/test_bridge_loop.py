@@ -29,7 +29,7 @@ def test_moves_each_joint_by_velocity_and_by_current(rig_name):
         first = len(h.statuses)
         h.stream([0.5] * n, 0.4)
         s = h.wait_status(lambda s: s.command_mode == V)
-        assert s.bridge_state == S.OK and s.command_applied == pytest.approx([0.5] * n)
+        assert s.bridge_state == S.OK and s.command_applied == pytest.approx([0.5] * n), s.message
         # the measured velocity over the second half of the stream: one status's estimate
         # (acks' positions over velocity_window_s) jitters with this harness's joint thread,
         # which shares one interpreter with the bridge (single values of 0.36 seen under load)
