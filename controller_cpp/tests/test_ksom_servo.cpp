@@ -58,6 +58,16 @@ struct IdealMap {
 
 double rel(const Mat64& a, const Mat64& b) { return (a - b).norm() / b.norm(); }
 
+// The ksom law (with the pull, on the current joints) as run_servo's VelocityLaw; the
+// winner the next search starts from is carried from step to step.
+VelocityLaw servo_law(const KsomServoMap& map, const KsomServoOptions& o, double kp) {
+  return [&map, o, kp, winner = -1](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) mutable {
+    const KsomLawOutput out = ksom_law(map, o, uc, ut, ud, kp, winner, &q);
+    winner = out.winner;
+    return out.qdot;
+  };
+}
+
 TEST(KsomServoMap, NearestNodesAreExactFromAnyStart) {
   const KsomModel m = jittered_model(3);
   const KsomServoMap map(m, 0.5);
@@ -202,12 +212,7 @@ TEST(KsomLaw, ContinuousMapWithPullTracksALineFromHome) {
   o.null_gain = 3;
   const Eigen::Vector3d a(0.2, 0.6, 0.05), b(-0.15, 0.55, 0.25);
   const double T = (b - a).norm() / 0.02, dt = 1.0 / 30;
-  int winner = -1;
-  auto law = [&](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) {
-    const KsomLawOutput out = ksom_law(map, o, uc, ut, ud, 3.0, winner, &q);
-    winner = out.winner;
-    return out.qdot;
-  };
+  const VelocityLaw law = servo_law(map, o, 3.0);
   const PlantOptions plant{0.04, 0.03, 1};
   const ServoRun approach = run_servo(ideal.fwd, ideal.rig.powercube7.home.head<6>(), [&](double) { return a; }, law,
                                       dt, 300, plant);
@@ -319,12 +324,7 @@ TEST(KsomLaw, PullFadingWithTheErrorLetsAStillTargetBeReached) {
     o.null_corrections = 2;
     o.motion_gate_px_s = 2;
     o.pull_full_error_px = pull_full_error_px;
-    int winner = -1;
-    auto law = [&](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) {
-      const KsomLawOutput out = ksom_law(map, o, uc, ut, ud, 6.0, winner, &q);
-      winner = out.winner;
-      return out.qdot;
-    };
+    const VelocityLaw law = servo_law(map, o, 6.0);
     const ServoRun run = run_servo(ideal.fwd, start, [&](double) { return goal; }, law, 1.0 / 30, 600, PlantOptions{});
     return run.error_px.back();
   };
@@ -375,12 +375,7 @@ TEST(KsomLaw, CoarseApproachHandsOverToTheVisualLaw) {
   o.continuous = true;
   o.null_gain = 3;
   o.coarse_approach_px = 80;
-  int winner = -1;
-  auto law = [&](const Vec6& q, const Vec4& uc, const Vec4& ut, const Vec4& ud) {
-    const KsomLawOutput out = ksom_law(map, o, uc, ut, ud, 6.0, winner, &q);
-    winner = out.winner;
-    return out.qdot;
-  };
+  const VelocityLaw law = servo_law(map, o, 6.0);
   const Eigen::Vector3d goal(-0.25, 0.6, 0.0);
   const Vec6 home = ideal.rig.powercube7.home.head<6>();
   const ServoRun run = run_servo(ideal.fwd, home, [&](double) { return goal; }, law, 1.0 / 30, 300, PlantOptions{});
