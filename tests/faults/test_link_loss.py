@@ -12,13 +12,17 @@ from rigcommon.config import REPO_ROOT
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
 
 
-def spy_gaps(runs_dir, seconds=3.0) -> dict[str, int]:
+def start_spy(runs_dir, seconds: float) -> subprocess.Popen:
     """`rig spy --once` attached to the control host (tools/attach, the inner launcher's namespace)."""
     env = dict(os.environ, RIG_PIDFILE=str(runs_dir / "latest" / "rig.pid"), RIG_NETNS="distributed")
-    out = subprocess.run([str(REPO_ROOT / "tools" / "attach"), RIG, "spy", "--once", str(seconds), "--json"],
-                         capture_output=True, text=True, env=env, timeout=60)
-    assert out.returncode == 0, out.stderr
-    return {row["channel"]: row["lost"] for row in json.loads(out.stdout)}
+    return subprocess.Popen([str(REPO_ROOT / "tools" / "attach"), RIG, "spy", "--once", str(seconds), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def spy_gaps(spy: subprocess.Popen, timeout: float) -> dict[str, int]:
+    out, err = spy.communicate(timeout=timeout)
+    assert spy.returncode == 0, err
+    return {row["channel"]: row["lost"] for row in json.loads(out)}
 
 
 def test_ten_percent_lcm_loss_on_every_link(tmp_path, fault_row):
@@ -27,12 +31,15 @@ def test_ten_percent_lcm_loss_on_every_link(tmp_path, fault_row):
                              "--link-loss", "0.1", "--runs-dir", str(tmp_path), "--no-report", "--json", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines = []
-    # the spy listens for 3 s from the moment the rig is up (positioning may be over 4 s after "scored")
-    while "all processes running" not in (line := proc.stdout.readline()):
+    # The spy listens over the whole run: started once the run folder (and its rig.pid) exists, for
+    # longer than the run lasts. Started at "all processes running" for 3 s, it missed the whole
+    # positioning when its own start-up took over 4 s on a loaded machine (2026-12-17: no ARM_STATUS seen).
+    while "run folder" not in (line := proc.stdout.readline()):
         lines.append(line)
         assert line or proc.poll() is None, "".join(lines) + proc.stderr.read()
-    spy = spy_gaps(tmp_path)
+    spying = start_spy(tmp_path, seconds=40.0)
     stdout, stderr = proc.communicate(timeout=600)
+    spy = spy_gaps(spying, timeout=100)
     r = json.loads(out.read_text())[0] if out.exists() else {}
     lost = r.get("messages_lost", {})
     gaps = sum(lost.values())
@@ -46,7 +53,7 @@ def test_ten_percent_lcm_loss_on_every_link(tmp_path, fault_row):
               "positioning converges; the control host's logger and `rig spy` count the gaps per channel",
               f"final {final:.3f} px; logger: {gaps} gaps "
               f"({', '.join(f'{k} {v}' for k, v in sorted(lost.items()) if v) or 'none'}); "
-              f"spy over 3 s: {spied} gaps on ARM_STATUS, SIM_TRUTH, VISION_FEATURES", ok)
+              f"spy over the run: {spied} gaps on ARM_STATUS, SIM_TRUTH, VISION_FEATURES", ok)
     assert proc.returncode == 0, stdout[-2000:] + stderr[-2000:]
     assert final <= 0.1 and gaps > 0 and local == 0 and spied > 0, (r, spy)
 
@@ -70,18 +77,26 @@ def test_five_ms_lcm_delay_on_every_link(tmp_path, fault_row):
         row = next((line for line in links.splitlines() if line.startswith(prefix)), "")
         return float(row.split("|")[5]) if row else float("nan")
     added = p50_of("| robot | control | ARM_STATUS") - p50_of("| robot | robot (same host) | ARM_STATUS")
-    # Measured: relays hold p50 5.0-5.1 ms (U(0, 10) ms); the link adds 5.5-6.5 ms at the logger (the
-    # relay's own wake-up and send on a loaded 2-core machine on top). Bounds: the median of U(0, 10)
-    # within ±1 ms, and what the logger sees no less than that and at most 3 ms more.
+    read_late = [s["read_late_ms_p99"] for s in relays.values() if s["relayed"]]
+    # The delay, where it is applied: each relay holds a message U(0, 10) ms from the kernel's
+    # receive stamp of its frame (measured p50 4.9-5.2 ms; bound: the median of U(0, 10) within
+    # ±1 ms) and reads it at once (measured p99 0.2 ms; bound 1 ms, a tenth of the delay's range).
+    # The logger on the control host sees at least that delay on the robot -> control link (4 ms:
+    # the same bound). What it sees on top is the machine's own transit under this load (three
+    # hosts' loggers, relays and the rig on two cores): 0.5-1.5 ms on 2026-12-16, 3-16 ms on
+    # 2026-12-17 with the host at half its speed; a wall-clock figure of the machine, not of the
+    # relay, so it is reported in the row and not bounded here.
     ok = (proc.returncode == 0 and final <= 0.1 and len(held) == 3 and all(4.0 <= h <= 6.0 for h in held)
-          and 4.0 <= added <= 8.0 and (r.get("max_joint_speed_ratio") or 2) <= 1)
+          and all(late <= 1.0 for late in read_late) and added >= 4.0 and (r.get("max_joint_speed_ratio") or 2) <= 1)
     fault_row("LCM delay 5 ± 5 ms on every link",
               "three hosts; each host's LCM packets from the others dropped (nftables) and re-delivered "
-              "after U(0, 10) ms in order (rigtools.orchestration.delay_relay; no sch_netem here), ksom positioning",
+              "U(0, 10) ms after the kernel's receive stamp, in order (rigtools.orchestration.delay_relay; "
+              "no sch_netem here), ksom positioning",
               "positioning converges; the logger sees the delay on every cross-host link",
-              f"final {final:.3f} px; relays held p50 {', '.join(f'{h:.1f}' for h in held)} ms; "
+              f"final {final:.3f} px; relays held p50 {', '.join(f'{h:.1f}' for h in held)} ms "
+              f"(read p99 {max(read_late, default=float('nan')):.2f} ms late); "
               f"the robot → control link adds {added:.2f} ms (ARM_STATUS p50 at the control host's logger)", ok)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert final <= 0.1, r
-    assert len(held) == 3 and all(4.0 <= h <= 6.0 for h in held), relays
-    assert 4.0 <= added <= 8.0, links
+    assert len(held) == 3 and all(4.0 <= h <= 6.0 for h in held) and all(late <= 1.0 for late in read_late), relays
+    assert added >= 4.0, links

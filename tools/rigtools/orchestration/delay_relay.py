@@ -5,8 +5,10 @@ Runs inside a host's namespace (rigtools.orchestration.hosts.Hosts.delay_incomin
 it). An nftables rule drops the LCM packets arriving from other hosts at the
 input hook; this relay reads the same packets from an AF_PACKET socket on the
 host's link (which sees them before netfilter), holds each for a delay drawn
-uniformly from [mean − jitter, mean + jitter], and delivers it to the host's
-own sockets (multicast TTL 0, loopback on). As with netem's jitter, small
+uniformly from [mean − jitter, mean + jitter] counted from the kernel's
+receive stamp, and delivers it to the host's own sockets (multicast TTL 0,
+loopback on). Its stats give the delay it applied and its own lateness:
+reading a frame after the kernel stamped it, and sending after it was due. As with netem's jitter, small
 messages may overtake each other; the fragments of a large LCM message
 (LC03: camera frames) share their first fragment's delay and never overtake
 an earlier large message of the same sender, because LCM reassembles one
@@ -30,6 +32,24 @@ import time
 
 ETH_P_IP = 0x0800
 PACKET_OUTGOING = 4
+SO_TIMESTAMPNS = 35        # Linux's value (SCM_TIMESTAMPNS too); Python's socket module does not name it
+
+
+def read_lateness(ancillary, wall_now: float) -> float:
+    """How long ago the kernel saw the frame on the link (its SO_TIMESTAMPNS
+    stamp, CLOCK_REALTIME), in s: the link's delay counts from there, so a
+    relay woken late does not add its own lateness to every message."""
+    for level, kind, data in ancillary:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= 16:
+            sec, nsec = struct.unpack_from("@qq", data)
+            return min(max(0.0, wall_now - (sec + 1e-9 * nsec)), 1.0)
+    return 0.0
+
+
+def percentiles_ms(name: str, seconds: list) -> dict:
+    seconds = sorted(seconds)
+    pick = (lambda q: 1e3 * seconds[min(len(seconds) - 1, int(q * len(seconds)))]) if seconds else (lambda q: None)
+    return {f"{name}_ms_p50": pick(0.5), f"{name}_ms_p99": pick(0.99), f"{name}_ms_max": pick(1.0)}
 
 
 def parse_args(argv=None):
@@ -87,6 +107,7 @@ def main(argv=None) -> int:
     raw = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_IP))
     raw.bind((args.iface, 0))
     raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+    raw.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
     out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     out.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(args.own))
     out.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)     # this host only
@@ -96,7 +117,7 @@ def main(argv=None) -> int:
     delays_of = Delays(max(0.0, args.delay_ms - args.jitter_ms) / 1e3, (args.delay_ms + args.jitter_ms) / 1e3,
                        args.seed)
     due: list = []
-    n, delays, fragments = 0, [], 0
+    n, delays, read_late, send_late, fragments = 0, [], [], [], 0
     print(f"delay_relay: {args.iface} ({args.own}): {args.delay_ms} ± {args.jitter_ms} ms", flush=True)
     while not stop:
         timeout = max(0.0, due[0][0] - time.monotonic()) if due else 0.2
@@ -104,28 +125,36 @@ def main(argv=None) -> int:
             readable = select.select([raw], [], [], timeout)[0]
         except InterruptedError:
             continue
-        if readable:
-            frame, addr = raw.recvfrom(1 << 17)
-            if addr[2] != PACKET_OUTGOING:
-                got = udp_to_group(frame, group, own)
-                if got == "fragment":
-                    fragments += 1
-                elif got is not None:
-                    sender, port, payload = got
-                    now = time.monotonic()
-                    heapq.heappush(due, (delays_of.due(now, sender, payload), n, now, (port, payload)))
-                    n += 1
+        while readable:
+            try:
+                frame, ancillary, _, addr = raw.recvmsg(1 << 17, socket.CMSG_SPACE(16), socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                break
+            if addr[2] == PACKET_OUTGOING:
+                continue
+            got = udp_to_group(frame, group, own)
+            if got == "fragment":
+                fragments += 1
+            elif got is not None:
+                sender, port, payload = got
+                now = time.monotonic()
+                late = read_lateness(ancillary, time.time())
+                read_late.append(late)
+                arrived = now - late
+                heapq.heappush(due, (delays_of.due(arrived, sender, payload), n, arrived, (port, payload)))
+                n += 1
         now = time.monotonic()
         while due and due[0][0] <= now:
-            _, _, arrived, (port, payload) = heapq.heappop(due)
+            due_at, _, arrived, (port, payload) = heapq.heappop(due)
             out.sendto(payload, (args.group, port))
-            delays.append(time.monotonic() - arrived)
+            sent = time.monotonic()
+            delays.append(sent - arrived)
+            send_late.append(sent - due_at)
     if args.stats:
-        delays.sort()
-        pick = (lambda q: 1e3 * delays[min(len(delays) - 1, int(q * len(delays)))]) if delays else (lambda q: None)
         with open(args.stats, "w") as f:
-            json.dump({"relayed": len(delays), "fragments_dropped": fragments, "delay_ms_p50": pick(0.5),
-                       "delay_ms_p99": pick(0.99), "delay_ms_max": pick(1.0)}, f)
+            json.dump({"relayed": len(delays), "fragments_dropped": fragments,
+                       **percentiles_ms("delay", delays), **percentiles_ms("read_late", read_late),
+                       **percentiles_ms("send_late", send_late)}, f)
     return 0
 
 
