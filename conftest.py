@@ -1,7 +1,10 @@
 """Every test runs inside the private network namespace (tools/isolate), and
 nothing a test starts outlives the session: a process left in the namespace
 (a recorder of a failed case, a rig process) would publish into every later
-test on the same bus and eat CPU, so one failure would cascade into the next."""
+test on the same bus and eat CPU, so one failure would cascade into the next.
+
+A test that fails while the host held a vCPU runs once more
+(rigcommon.pytest_host_steal)."""
 import os
 import signal
 import time
@@ -10,6 +13,8 @@ from pathlib import Path
 import pytest
 
 from rigcommon.netns import isolation_problem
+
+pytest_plugins = ["rigcommon.pytest_host_steal", "pytester"]
 
 
 _ALREADY_THERE: set[int] = set()

@@ -19,6 +19,7 @@ import lcm
 
 import rig
 from rigcommon import realtime
+from rigcommon.host_steal import Burst, StealWatchThread
 from rigcommon.config import REPO_ROOT, ConfigError, channel, config_dir, lcm_url, load_rig, process_config
 from rigcommon.netns import isolation_problem
 
@@ -217,6 +218,37 @@ class Rig:
             self.procs[name].stop()
 
 
+class HostStealPublisher:
+    """HOST_STEAL for each time the host holds a vCPU for 50 ms or more
+    (rigcommon.host_steal), from a thread with its own LCM instance: the
+    log then holds it, and the scored windows around it are marked invalid."""
+
+    def __init__(self, url: str):
+        self.lc, self.seq = lcm.LCM(url), 0
+        self.thread = StealWatchThread(on_burst=self.publish)
+
+    def publish(self, burst: Burst) -> None:
+        m = rig.host_steal_t()
+        m.utime, m.seq, m.cpu = int(burst.end * 1e6), self.seq, burst.cpu
+        m.stolen_s, m.interval_s = burst.stolen_s, burst.end - burst.start
+        self.lc.publish(channel("host_steal"), m.encode())
+        self.seq += 1
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def stop(self) -> None:
+        self.thread.stop()
+
+    def explain(self) -> str:
+        """For a failed run: what the host took, if anything."""
+        bursts = self.thread.watch.between(0, time.time())
+        if not bursts:
+            return ""
+        return ("rig: during this run " + "; ".join(b.describe() for b in bursts)
+                + " — no process of the rig ran on it meanwhile (README, \"Both cores saturated\")")
+
+
 def flush_pending_writes() -> None:
     """Write back the page cache before anything real-time starts. On this VM
     class a writeback of a build's or a pip install's dirty pages stalls
@@ -285,6 +317,8 @@ def _launch_locked(args, with_scenario: bool, rig_cfg, lock: MachineLock) -> int
     signal.signal(signal.SIGINT, bus.on_signal)
     signal.signal(signal.SIGTERM, bus.on_signal)
     results, status, failure = [], 0, False
+    steal = HostStealPublisher(lcm_url(args.lcm_url))
+    steal.start()
     try:
         bus.start(say)
         record_realtime(run_dir, procs)
@@ -321,7 +355,10 @@ def _launch_locked(args, with_scenario: bool, rig_cfg, lock: MachineLock) -> int
     finally:
         # Whatever happened (a bug in the scenario included), nothing is left running.
         bus.stop(failure)
+        steal.stop()
         realtime.lower_self()
+        if failure and (why := steal.explain()):
+            print(why, file=sys.stderr)
         say(f"stopped; logs in {run_dir}")
     if status:
         return status
