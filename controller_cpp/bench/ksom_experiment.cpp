@@ -146,7 +146,7 @@ struct Runner {
   // The approach from home, then the task; returns the task's run.
   ServoRun run(const KsomModel& m, const KsomServoMap& map, const Law& law, const Task& task,
                std::uint64_t noise_seed, double* approach_px = nullptr) const {
-    int winner = -1;
+    int winner = -1, target_winner = -1;
     Vec4 integral = Vec4::Zero();
     const double gain = law.kp > 0 ? law.kp : kp;
     // Learning: the controller's own law object, fed the joints at each image's time.
@@ -170,8 +170,9 @@ struct Runner {
         now_us += static_cast<std::int64_t>(kDt * 1e6);
         if (learner) return learner->step({q_us, uc, ut, udot, &q, q_us, image_us, q_img}).qdot;
         const KsomLawOutput o =
-            ksom_law(map, law.options, uc, ut, udot, gain, winner, &q, &integral, kDt, q_img, kDelay);
+            ksom_law(map, law.options, uc, ut, udot, gain, winner, &q, &integral, kDt, q_img, kDelay, target_winner);
         winner = o.winner;
+        target_winner = o.target_winner;
         return o.qdot;
       };
     };

@@ -69,13 +69,15 @@ int main(int argc, char** argv) {
   KsomBlend blend_out;
   KsomServoOptions no_pull = configured;
   no_pull.null_gain = 0;
-  int winner_c = -1;
+  int winner_c = -1, target_c = -1;
   long examined_c = 0;
   const Mat64 pinv_t = weighted_pseudo_inverse(fwd.image_jacobian(model_inverse(fwd, ut, q0)), ones);
   for (int r = 0; r < reps; ++r) {
     const double ksom_c = ns_per_call(n, [&](int i) {
-      const KsomLawOutput o = ksom_law(map, configured, ucs[i], ut, Vec4::Zero(), 1.0, winner_c, &qs[i]);
+      const KsomLawOutput o =
+          ksom_law(map, configured, ucs[i], ut, Vec4::Zero(), 1.0, winner_c, &qs[i], nullptr, 0, nullptr, 0, target_c);
       winner_c = o.winner;
+      target_c = o.target_winner;
       examined_c += map.last_examined();
       sink = sink + o.qdot[0];
     });

@@ -47,8 +47,9 @@ ArmStep KsomLaw::step(const ArmSample& x) {
       previous_utime_ < 0 ? 0.0 : std::clamp((x.utime - previous_utime_) * 1e-6, 0.0, kMaxIntegralStepS);
   previous_utime_ = x.utime;
   const KsomLawOutput o = ksom_law(map_, options_, x.u_c, x.u_t, x.udot_t, kp_, winner_, x.q, &integral_, dt,
-                                   x.q_image, (x.q_utime - x.image_utime) * 1e-6);
+                                   x.q_image, (x.q_utime - x.image_utime) * 1e-6, target_winner_);
   winner_ = o.winner;
+  target_winner_ = o.target_winner;
   const auto c = model_->lattice.coords(o.winner);
   return {o.qdot, {std::int16_t(c[0]), std::int16_t(c[1]), std::int16_t(c[2])}};
 }
@@ -56,6 +57,7 @@ ArmStep KsomLaw::step(const ArmSample& x) {
 void KsomLaw::hold() {
   have_anchor_ = false;   // the arm stopped: the next pair starts here
   winner_ = -1;
+  target_winner_ = -1;
   integral_.setZero();
   previous_utime_ = -1;
 }

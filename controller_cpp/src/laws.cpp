@@ -26,7 +26,8 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const Vec4& u_c, const Vec4& u_t
 
 KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options, const Vec4& u_c,
                        const Vec4& u_t, const Vec4& udot_t, double kp, int previous_winner, const Vec6* q,
-                       Vec4* integral, double dt, const Vec6* q_image, double image_age_s) {
+                       Vec4* integral, double dt, const Vec6* q_image, double image_age_s,
+                       int previous_target_winner) {
   KsomBlend b;
   const bool pull = options.null_gain > 0 && q != nullptr;
   KsomServoOptions o = options;
@@ -62,7 +63,8 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options,
       KsomServoOptions at_target = o;
       at_target.null_gain = 1;   // θ_map is blended only with the pull
       KsomBlend bt;
-      map.blend(u_t, b.winner, at_target, bt);
+      map.blend(u_t, previous_target_winner >= 0 ? previous_target_winner : b.winner, at_target, bt);
+      out.target_winner = bt.winner;
       out.qdot = (1 - c) * out.qdot + c * kp * (bt.theta_map - *q);
     }
   }

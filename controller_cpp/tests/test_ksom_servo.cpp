@@ -336,14 +336,19 @@ TEST(KsomLaw, PullFadingWithTheErrorLetsAStillTargetBeReached) {
 
 // The coarse approach: far from the target the command is the joint move to the map's
 // coarse move for the target, kp (θ_map(u_t) − θ); near it the visual law untouched.
+// The continuous map with the pull, and the coarse approach from `coarse_px` on (0: off).
+KsomServoOptions pull_options(double coarse_px) {
+  KsomServoOptions o;
+  o.continuous = true;
+  o.null_gain = 3;
+  o.coarse_approach_px = coarse_px;
+  return o;
+}
+
 TEST(KsomLaw, CoarseApproachFarFromTheTargetIsTheMapsCoarseMove) {
   IdealMap ideal(1.0);
   const KsomServoMap map(ideal.model, 0.05);
-  KsomServoOptions visual;
-  visual.continuous = true;
-  visual.null_gain = 3;
-  KsomServoOptions coarse = visual;
-  coarse.coarse_approach_px = 80;
+  const KsomServoOptions visual = pull_options(0), coarse = pull_options(80);
   const Vec6 q = ideal.model.theta[12];
   const Vec4 uc = ideal.fwd(q);
   Prng prng(3);
@@ -364,6 +369,31 @@ TEST(KsomLaw, CoarseApproachFarFromTheTargetIsTheMapsCoarseMove) {
   }
 }
 
+// The coarse approach's search at u_t, warm-started from the last step's target node (or from any
+// node), finds what a search from scratch finds: the law's output does not depend on the start.
+TEST(KsomLaw, CoarseApproachTargetSearchIsExactFromAnyStart) {
+  IdealMap ideal(1.0);
+  const KsomServoMap map(ideal.model, 0.05);
+  const KsomServoOptions o = pull_options(80);
+  const Vec6 q = ideal.model.theta[12];
+  const Vec4 uc = ideal.fwd(q);
+  Prng prng(5);
+  for (int trial = 0; trial < 20; ++trial) {
+    Vec4 dir;
+    for (int i = 0; i < 4; ++i) dir[i] = prng.normal();
+    const Vec4 ut = uc + 150 * dir / dir.norm();
+    const KsomLawOutput cold = ksom_law(map, o, uc, ut, Vec4::Zero(), 6.0, -1, &q);
+    EXPECT_EQ(cold.target_winner, map.winner(ut, -1));
+    for (int start : {0, 100, map.model().size() - 1, cold.target_winner}) {
+      const KsomLawOutput warm = ksom_law(map, o, uc, ut, Vec4::Zero(), 6.0, -1, &q, nullptr, 0, nullptr, 0, start);
+      EXPECT_EQ(warm.target_winner, cold.target_winner);
+      EXPECT_EQ(warm.qdot, cold.qdot);
+    }
+  }
+  // Near the target the coarse move is off: no search at u_t.
+  EXPECT_EQ(ksom_law(map, o, uc, uc, Vec4::Zero(), 6.0, -1, &q).target_winner, -1);
+}
+
 // From home to a far target (145 px; the coarse move alone above 80 px) on the ideal map:
 // the hand-over from the coarse move to the visual law does not stall. Measured: 0.0014 px
 // after 10 s, the same as the visual law alone on this map (where the two differ is a map
@@ -371,10 +401,7 @@ TEST(KsomLaw, CoarseApproachFarFromTheTargetIsTheMapsCoarseMove) {
 TEST(KsomLaw, CoarseApproachHandsOverToTheVisualLaw) {
   IdealMap ideal(1.0);
   const KsomServoMap map(ideal.model, 0.05);
-  KsomServoOptions o;
-  o.continuous = true;
-  o.null_gain = 3;
-  o.coarse_approach_px = 80;
+  const KsomServoOptions o = pull_options(80);
   const VelocityLaw law = servo_law(map, o, 6.0);
   const Eigen::Vector3d goal(-0.25, 0.6, 0.0);
   const Vec6 home = ideal.rig.powercube7.home.head<6>();

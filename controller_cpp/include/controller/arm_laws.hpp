@@ -84,6 +84,7 @@ class KsomLaw final : public ArmLaw {
   double kp_;
   KsomLearning learning_;
   int winner_ = -1;
+  int target_winner_ = -1;
   Vec4 integral_ = Vec4::Zero();
   std::int64_t previous_utime_ = -1;
   bool have_anchor_ = false;          // the refinement's previous pair

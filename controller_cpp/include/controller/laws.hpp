@@ -25,6 +25,7 @@ Eigen::Vector2d saturate_each(const Eigen::Vector2d& v, const Eigen::Vector2d& l
 struct KsomLawOutput {
   Vec6 qdot = Vec6::Zero();
   int winner = -1;
+  int target_winner = -1;   // the coarse approach's node at u_t (-1: not searched this step)
 };
 // θ̇ = W^{-1/2} s⁻¹ Σ h A (u̇_t + kp·(u_t − u_c)), winner chosen by u_c and
 // searched from `previous_winner` (exact result for any start; -1: brute force).
@@ -36,11 +37,13 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const Vec4& u_c, const Vec4& u_t
 // Default options give exactly the law above. `integral` (the state of the
 // integral action, updated here with the step `dt` s) may be nullptr: no integral.
 // `q_image` (the measured joints when u_c's images were taken, `image_age_s`
-// before q) is used by options.delay_compensation only.
+// before q) is used by options.delay_compensation only. The coarse approach's
+// search at u_t starts from `previous_target_winner` (the last step's
+// target_winner: the target moves little between steps) or, if -1, from u_c's winner.
 KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options, const Vec4& u_c,
                        const Vec4& u_t, const Vec4& udot_t, double kp, int previous_winner, const Vec6* q,
                        Vec4* integral = nullptr, double dt = 0, const Vec6* q_image = nullptr,
-                       double image_age_s = 0);
+                       double image_age_s = 0, int previous_target_winner = -1);
 
 // Moore–Penrose pseudo-inverse of the weighted image Jacobian mapped back to
 // joint space: W^{-1/2} (LJ W^{-1/2})⁺ (complete orthogonal decomposition).
