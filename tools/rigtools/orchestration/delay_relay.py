@@ -20,6 +20,7 @@ one LCM datagram is one frame.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import heapq
 import json
 import random
@@ -33,6 +34,27 @@ import time
 ETH_P_IP = 0x0800
 PACKET_OUTGOING = 4
 SO_TIMESTAMPNS = 35        # Linux's value (SCM_TIMESTAMPNS too); Python's socket module does not name it
+
+
+SO_ATTACH_FILTER = 26
+
+
+def group_filter(group: bytes, own: bytes) -> list[tuple[int, int, int, int]]:
+    """Classic BPF (code, jt, jf, k) on the Ethernet frame: only IPv4 UDP to `group` from
+    another host reaches the relay. Without it the relay read every frame on the link in
+    Python — the CAN bus's udp_multicast frames too, thousands a second — and, at FIFO
+    priority on a slow host, pushed the FIFO load past the kernel's real-time budget."""
+    ld_h, ld_b, ld_w, jeq, ret = 0x28, 0x30, 0x20, 0x15, 0x06
+    return [(ld_h, 0, 0, 12), (jeq, 0, 7, ETH_P_IP),                       # ethertype
+            (ld_b, 0, 0, 14 + 9), (jeq, 0, 5, socket.IPPROTO_UDP),         # protocol
+            (ld_w, 0, 0, 14 + 16), (jeq, 0, 3, int.from_bytes(group, "big")),   # destination
+            (ld_w, 0, 0, 14 + 12), (jeq, 1, 0, int.from_bytes(own, "big")),     # source: not this host
+            (ret, 0, 0, 0xFFFFFFFF), (ret, 0, 0, 0)]
+
+
+def attach_filter(sock: socket.socket, program) -> None:
+    code = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *i) for i in program))
+    sock.setsockopt(socket.SOL_SOCKET, SO_ATTACH_FILTER, struct.pack("HL", len(program), ctypes.addressof(code)))
 
 
 def read_lateness(ancillary, wall_now: float) -> float:
@@ -104,7 +126,9 @@ def main(argv=None) -> int:
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    group, own = socket.inet_aton(args.group), socket.inet_aton(args.own)
     raw = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_IP))
+    attach_filter(raw, group_filter(group, own))
     raw.bind((args.iface, 0))
     raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
     raw.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
@@ -113,7 +137,6 @@ def main(argv=None) -> int:
     out.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)     # this host only
     out.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
     out.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8 << 20)
-    group, own = socket.inet_aton(args.group), socket.inet_aton(args.own)
     delays_of = Delays(max(0.0, args.delay_ms - args.jitter_ms) / 1e3, (args.delay_ms + args.jitter_ms) / 1e3,
                        args.seed)
     due: list = []
