@@ -51,14 +51,19 @@ def run(args) -> int:
 
 
 def read_outcomes(path: Path) -> dict[str, str]:
-    """nodeid -> passed | failed | skipped (failed if any phase failed)."""
+    """nodeid -> passed | failed | skipped (failed if any phase failed), or "passed on the
+    second run" for a test that failed while the host held a vCPU (rigcommon.pytest_host_steal)
+    and then passed."""
     outcomes: dict[str, str] = {}
+    rerun: set[str] = set()
     if path.exists():
         for line in path.read_text().splitlines():
             item = json.loads(line)
-            if outcomes.get(item["test"]) != "failed":
+            if item["outcome"] == "rerun":
+                rerun.add(item["test"])
+            elif outcomes.get(item["test"]) != "failed":
                 outcomes[item["test"]] = item["outcome"]
-    return outcomes
+    return {t: "passed on the second run" if o == "passed" and t in rerun else o for t, o in outcomes.items()}
 
 
 def machine() -> str:
@@ -97,8 +102,9 @@ def report(rows: list[dict], outcomes: dict[str, str], command: list[str], secon
              "|---|---|---|---|---|"]
     for row in sorted(rows, key=lambda r: r["case"]):
         outcome = outcomes.get(row["test"], "not run")
-        ok = row["passed"] and outcome == "passed"
-        result = "pass" if ok else "fail" + ("" if not row["passed"] else f" (test {outcome})")
+        ok = row["passed"] and outcome.startswith("passed")
+        result = ("pass" + ("" if outcome == "passed" else " (on the second run: the first failed while the host "
+                            "held a vCPU)")) if ok else "fail" + ("" if not row["passed"] else f" (test {outcome})")
         if outcome == "skipped" and not row["passed"]:
             result = "blocked (see what the rig did)"   # a case that cannot run on this machine
         lines.append("| " + " | ".join(cell(row[k]) for k in ("case", "injected", "behaviour", "figure"))
