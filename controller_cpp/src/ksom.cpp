@@ -354,6 +354,18 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
   }
 }
 
+Vec6 KsomServoMap::coarse_move(const Vec4& u, int start, const KsomServoOptions& o, int& winner) const {
+  const double s = kernel(u, start, o, winner);
+  if (s <= 0) return offset_[winner] + coarse_[winner] * u;
+  Vec6 offset = Vec6::Zero();
+  Mat64 a = Mat64::Zero();
+  for (int i = 0; i < kernel_count_; ++i) {
+    offset.noalias() += kernel_h_[i] * offset_[kernel_nodes_[i]];
+    a.noalias() += kernel_h_[i] * coarse_[kernel_nodes_[i]];
+  }
+  return (offset + a * u) / s;
+}
+
 namespace {
 
 // Real parts of the task eigenvalues of G Ā (4×4, rank ≤ 3): the three largest in modulus.

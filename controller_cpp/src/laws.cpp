@@ -60,12 +60,9 @@ KsomLawOutput ksom_law(const KsomServoMap& map, const KsomServoOptions& options,
   if (q && options.coarse_approach_px > 0) {
     const double c = std::clamp(2 * e.norm() / options.coarse_approach_px - 1, 0.0, 1.0);
     if (c > 0) {
-      KsomServoOptions at_target = o;
-      at_target.null_gain = 1;   // θ_map is blended only with the pull
-      KsomBlend bt;
-      map.blend(u_t, previous_target_winner >= 0 ? previous_target_winner : b.winner, at_target, bt);
-      out.target_winner = bt.winner;
-      out.qdot = (1 - c) * out.qdot + c * kp * (bt.theta_map - *q);
+      const Vec6 theta_target = map.coarse_move(
+          u_t, previous_target_winner >= 0 ? previous_target_winner : b.winner, o, out.target_winner);
+      out.qdot = (1 - c) * out.qdot + c * kp * (theta_target - *q);
     }
   }
   return out;

@@ -369,6 +369,27 @@ TEST(KsomLaw, CoarseApproachFarFromTheTargetIsTheMapsCoarseMove) {
   }
 }
 
+// The coarse move alone is the blend's θ_map, on the continuous map and at the winner alone.
+TEST(KsomServoMap, CoarseMoveIsTheBlendsThetaMap) {
+  IdealMap ideal(1.0);
+  const KsomServoMap map(ideal.model, 0.05);
+  Prng prng(7);
+  for (const bool continuous : {true, false}) {
+    KsomServoOptions o = pull_options(0);
+    o.continuous = continuous;
+    for (int trial = 0; trial < 20; ++trial) {
+      Vec4 u = ideal.model.w[static_cast<size_t>(trial * 17 % ideal.model.size())];
+      for (int i = 0; i < 4; ++i) u[i] += 20 * prng.normal();
+      KsomBlend b;
+      map.blend(u, -1, o, b, true);
+      int winner = -1;
+      const Vec6 theta = map.coarse_move(u, trial * 5, o, winner);
+      EXPECT_EQ(winner, b.winner);
+      EXPECT_LT((theta - b.theta_map).norm(), 1e-12 * (1 + b.theta_map.norm()));
+    }
+  }
+}
+
 // The coarse approach's search at u_t, warm-started from the last step's target node (or from any
 // node), finds what a search from scratch finds: the law's output does not depend on the start.
 TEST(KsomLaw, CoarseApproachTargetSearchIsExactFromAnyStart) {

@@ -234,6 +234,9 @@ class KsomServoMap {
   // only when the pull is on or `with_null` (diagnostics).
   void blend(const Vec4& u, int start, const KsomServoOptions& options, KsomBlend& out,
              bool with_null = false) const;
+  // θ_map(u) alone, as blend() gives it (the trained map's coarse move, Eq. 28), without Ā's
+  // and Ḡ's blends; `winner` is set to u's nearest node (the next call's start).
+  Vec6 coarse_move(const Vec4& u, int start, const KsomServoOptions& options, int& winner) const;
   // On-line refinement at u (the nodes and weights of blend(u, start, options)):
   // Δθ_r = Ā Ḡ Δθ (the null-space part of the measured motion removed: the map
   // cannot learn self-motion), r = Δθ_r − Ā Δu, and each node of the blend
