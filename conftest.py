@@ -3,8 +3,8 @@ nothing a test starts outlives the session: a process left in the namespace
 (a recorder of a failed case, a rig process) would publish into every later
 test on the same bus and eat CPU, so one failure would cascade into the next.
 
-A test that fails while the host held a vCPU runs once more
-(rigcommon.pytest_host_steal)."""
+A test that fails while the machine itself stopped a vCPU runs once more
+(rigcommon.pytest_machine_stall)."""
 import os
 import signal
 import time
@@ -14,7 +14,7 @@ import pytest
 
 from rigcommon.netns import isolation_problem
 
-pytest_plugins = ["rigcommon.pytest_host_steal", "pytester"]
+pytest_plugins = ["rigcommon.pytest_machine_stall", "pytester"]
 
 
 _ALREADY_THERE: set[int] = set()

@@ -15,7 +15,7 @@ channels:
   target: TARGET
   truth: SIM_TRUTH
   sim_lag: SIM_LAG
-  host_steal: HOST_STEAL
+  machine_stall: MACHINE_STALL
   controller_status: CONTROLLER_STATUS
   process_status: PROCESS_STATUS
   can_traffic: CAN_TRAFFIC

@@ -52,8 +52,8 @@ def run(args) -> int:
 
 def read_outcomes(path: Path) -> dict[str, str]:
     """nodeid -> passed | failed | skipped (failed if any phase failed), or "passed on the
-    second run" for a test that failed while the host held a vCPU (rigcommon.pytest_host_steal)
-    and then passed."""
+    second run" for a test that failed while the machine stopped a vCPU
+    (rigcommon.pytest_machine_stall) and then passed."""
     outcomes: dict[str, str] = {}
     rerun: set[str] = set()
     if path.exists():
@@ -103,8 +103,8 @@ def report(rows: list[dict], outcomes: dict[str, str], command: list[str], secon
     for row in sorted(rows, key=lambda r: r["case"]):
         outcome = outcomes.get(row["test"], "not run")
         ok = row["passed"] and outcome.startswith("passed")
-        result = ("pass" + ("" if outcome == "passed" else " (on the second run: the first failed while the host "
-                            "held a vCPU)")) if ok else "fail" + ("" if not row["passed"] else f" (test {outcome})")
+        result = ("pass" + ("" if outcome == "passed" else " (on the second run: the first failed while the "
+                            "machine stopped a vCPU)")) if ok else "fail" + ("" if not row["passed"] else f" (test {outcome})")
         if outcome == "skipped" and not row["passed"]:
             result = "blocked (see what the rig did)"   # a case that cannot run on this machine
         lines.append("| " + " | ".join(cell(row[k]) for k in ("case", "injected", "behaviour", "figure"))

@@ -41,9 +41,8 @@ SO_ATTACH_FILTER = 26
 
 def group_filter(group: bytes, own: bytes) -> list[tuple[int, int, int, int]]:
     """Classic BPF (code, jt, jf, k) on the Ethernet frame: only IPv4 UDP to `group` from
-    another host reaches the relay. Without it the relay read every frame on the link in
-    Python — the CAN bus's udp_multicast frames too, thousands a second — and, at FIFO
-    priority on a slow host, pushed the FIFO load past the kernel's real-time budget."""
+    another host reaches the relay, which otherwise reads every IPv4 frame on the link in
+    Python at FIFO priority (the FIFO load is what a slow host runs short of)."""
     ld_h, ld_b, ld_w, jeq, ret = 0x28, 0x30, 0x20, 0x15, 0x06
     return [(ld_h, 0, 0, 12), (jeq, 0, 7, ETH_P_IP),                       # ethertype
             (ld_b, 0, 0, 14 + 9), (jeq, 0, 5, socket.IPPROTO_UDP),         # protocol

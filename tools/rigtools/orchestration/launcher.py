@@ -19,7 +19,7 @@ import lcm
 
 import rig
 from rigcommon import realtime
-from rigcommon.host_steal import Burst, StealWatchThread
+from rigcommon.machine_stall import HELD, Stall, StallWatchThread
 from rigcommon.config import REPO_ROOT, ConfigError, channel, config_dir, lcm_url, load_rig, process_config
 from rigcommon.netns import isolation_problem
 
@@ -218,20 +218,22 @@ class Rig:
             self.procs[name].stop()
 
 
-class HostStealPublisher:
-    """HOST_STEAL for each time the host holds a vCPU for 50 ms or more
-    (rigcommon.host_steal), from a thread with its own LCM instance: the
-    log then holds it, and the scored windows around it are marked invalid."""
+class MachineStallPublisher:
+    """MACHINE_STALL for each time the machine itself stopped a vCPU
+    (rigcommon.machine_stall: the host took it, or the kernel held its
+    real-time threads), from a thread with its own LCM instance: the log then
+    holds it, and the scored windows around it are marked invalid."""
 
     def __init__(self, url: str):
         self.lc, self.seq = lcm.LCM(url), 0
-        self.thread = StealWatchThread(on_burst=self.publish)
+        self.thread = StallWatchThread(on_stall=self.publish)
 
-    def publish(self, burst: Burst) -> None:
-        m = rig.host_steal_t()
-        m.utime, m.seq, m.cpu = int(burst.end * 1e6), self.seq, burst.cpu
-        m.stolen_s, m.interval_s = burst.stolen_s, burst.end - burst.start
-        self.lc.publish(channel("host_steal"), m.encode())
+    def publish(self, stall: Stall) -> None:
+        m = rig.machine_stall_t()
+        m.utime, m.seq, m.cpu = int(stall.end * 1e6), self.seq, stall.cpu
+        m.kind = m.HELD if stall.kind == HELD else m.STOLEN
+        m.seconds, m.interval_s = stall.seconds, stall.end - stall.start
+        self.lc.publish(channel("machine_stall"), m.encode())
         self.seq += 1
 
     def start(self) -> None:
@@ -241,12 +243,12 @@ class HostStealPublisher:
         self.thread.stop()
 
     def explain(self) -> str:
-        """For a failed run: what the host took, if anything."""
-        bursts = self.thread.watch.between(0, time.time())
-        if not bursts:
+        """For a failed run: what the machine did, if anything."""
+        stalls = self.thread.watch.between(0, time.time())
+        if not stalls:
             return ""
-        return ("rig: during this run " + "; ".join(b.describe() for b in bursts)
-                + " — no process of the rig ran on it meanwhile (README, \"Both cores saturated\")")
+        return ("rig: during this run " + "; ".join(s.describe() for s in stalls)
+                + " — no process of the rig ran on that vCPU meanwhile (README, \"The machine's own stalls\")")
 
 
 def flush_pending_writes() -> None:
@@ -317,8 +319,8 @@ def _launch_locked(args, with_scenario: bool, rig_cfg, lock: MachineLock) -> int
     signal.signal(signal.SIGINT, bus.on_signal)
     signal.signal(signal.SIGTERM, bus.on_signal)
     results, status, failure = [], 0, False
-    steal = HostStealPublisher(lcm_url(args.lcm_url))
-    steal.start()
+    stalls = MachineStallPublisher(lcm_url(args.lcm_url))
+    stalls.start()
     try:
         bus.start(say)
         record_realtime(run_dir, procs)
@@ -355,9 +357,9 @@ def _launch_locked(args, with_scenario: bool, rig_cfg, lock: MachineLock) -> int
     finally:
         # Whatever happened (a bug in the scenario included), nothing is left running.
         bus.stop(failure)
-        steal.stop()
+        stalls.stop()
         realtime.lower_self()
-        if failure and (why := steal.explain()):
+        if failure and (why := stalls.explain()):
             print(why, file=sys.stderr)
         say(f"stopped; logs in {run_dir}")
     if status:

@@ -80,7 +80,7 @@ def print_results(results: list[dict], rig) -> None:
               + (f"; ARM_STATUS position age p99 {max(ages):.1f} ms" if ages else "")
               + f"; STALE statuses {sum(t['status_stale'] for t in timed)}"
               + f"; simulator lag events {sum(t['sim_lag_events'] for t in timed)}"
-              + f"; host steals {sum(t.get('host_steal_events', 0) for t in timed)}")
+              + f"; machine stalls {sum(t.get('machine_stalls', 0) for t in timed)}")
     print("  what the figures mean:")
     for line in legend(results):
         print(textwrap.fill(line, 110, initial_indent="    ", subsequent_indent="      "))

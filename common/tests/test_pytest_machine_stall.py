@@ -1,5 +1,6 @@
-"""The pytest plugin runs a failed test once more only when the host held a
-vCPU during it, and says so; a failure without a stall stands. An inner pytest
+"""The pytest plugin runs a failed test once more only when the machine stopped
+a vCPU during it (here: the host took it), and says so; a failure without a
+stall stands. An inner pytest
 session whose steal counters come from a file the inner test writes."""
 
 INNER = '''
@@ -32,9 +33,9 @@ def test_a_failure_during_a_host_stall_runs_again_and_others_stand(pytester, mon
     stat.write_text("cpu  0 0 0 0 0 0 0 0 0 0\ncpu0 0 0 0 0 0 0 0 0 0 0\n")
     monkeypatch.setenv("RIG_PROC_STAT", str(stat))
     pytester.makepyfile(test_inner=INNER)
-    result = pytester.runpytest_subprocess("-p", "rigcommon.pytest_host_steal")
+    result = pytester.runpytest_subprocess("-p", "rigcommon.pytest_machine_stall")
     outcomes = result.parseoutcomes()
     assert (outcomes.get("passed"), outcomes.get("failed"), outcomes.get("rerun")) == (1, 1, 1), result.stdout.str()
-    result.stdout.fnmatch_lines(["*run again: failed while the host held a vCPU*",
+    result.stdout.fnmatch_lines(["*run again: failed while the machine stopped a vCPU*",
                                  "*test_fails_once_while_the_host_takes_a_vcpu: the host took 100 ms from vCPU 0*"])
     assert "test_fails_without_a_stall" in result.stdout.str()

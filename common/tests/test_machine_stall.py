@@ -1,0 +1,82 @@
+"""StallWatch tells a 100 ms stall of one vCPU from the background steal of
+single ticks, from /proc/stat's own counters; a probe's late wake-up without
+steal is the kernel's hold; the probe runs at FIFO 99 on its vCPU."""
+import os
+import time
+
+from rigcommon.machine_stall import HELD, STOLEN, TICK_S, StallWatch, StallWatchThread, held_stall, read_steal
+
+
+class Counters:
+    """Steal ticks per vCPU and a wall clock, advanced by the test."""
+
+    def __init__(self):
+        self.ticks, self.now = {0: 1000, 1: 2000}, 100.0
+
+    def read(self):
+        return {cpu: n * TICK_S for cpu, n in self.ticks.items()}
+
+    def clock(self):
+        return self.now
+
+
+def test_a_whole_period_taken_from_one_vcpu_is_a_stall_and_single_ticks_are_not():
+    c = Counters()
+    watch = StallWatch(read=c.read, clock=c.clock)
+    for _ in range(50):                       # 1 tick in 0.1 s on each: 10 % background
+        c.now += 0.1
+        c.ticks[0] += 1
+        c.ticks[1] += 1
+        assert watch.look() == []
+    c.now += 0.1
+    c.ticks[1] += round(0.1 / TICK_S)         # the host held vCPU 1 for 100 ms
+    [stall] = watch.look()
+    assert stall.cpu == 1 and stall.kind == STOLEN and abs(stall.seconds - 0.1) < 1e-9
+    assert watch.between(c.now - 0.05, c.now + 1) == [stall]
+    assert watch.between(c.now + 0.01, c.now + 1) == []
+    assert "100 ms from vCPU 1" in stall.describe()
+
+
+def test_a_late_look_does_not_add_up_the_background_into_a_stall():
+    c = Counters()
+    watch = StallWatch(read=c.read, clock=c.clock)
+    c.now += 2.0                              # the watcher itself ran 2 s late
+    c.ticks[0] += round(0.08 / TICK_S)        # 4 % of it stolen, in single ticks
+    assert watch.look() == []
+    c.now += 0.2
+    c.ticks[0] += round(0.06 / TICK_S)        # 60 ms of 200: a stall
+    assert [b.cpu for b in watch.look()] == [0]
+
+
+def test_reads_every_vcpu_of_this_machine():
+    stolen = read_steal()
+    assert stolen and set(stolen) <= set(range(os.cpu_count()))
+    assert all(s >= 0 for s in stolen.values())
+    time.sleep(0.01)
+    assert all(read_steal()[cpu] >= s for cpu, s in stolen.items())
+
+
+def test_a_late_probe_wake_up_without_steal_is_the_kernels_hold():
+    held = held_stall("1 1000.5000 0.0523 0.000\n")      # 52 ms late, nothing stolen
+    assert held.kind == HELD and held.cpu == 1 and abs(held.seconds - 0.0523) < 1e-9
+    assert abs(held.start - (1000.5 - 0.0523)) < 1e-9 and "held every real-time thread on vCPU 1" in held.describe()
+    assert held_stall("0 1000.5 0.1010 0.100\n") is None  # the host's: the steal look reports it
+
+
+def test_the_probes_run_at_fifo_99_one_per_vcpu_and_stop_with_the_watch():
+    thread = StallWatchThread()
+    if not thread.want_probes:
+        return                     # no SCHED_FIFO here: no probes, and nothing to check
+    thread.start()
+    try:
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and not all(
+                os.sched_getscheduler(p.pid) == os.SCHED_FIFO for p in thread.probes):
+            time.sleep(0.05)
+        assert len(thread.probes) == len(os.sched_getaffinity(0))
+        for cpu, p in zip(sorted(os.sched_getaffinity(0)), thread.probes):
+            assert os.sched_getscheduler(p.pid) == os.SCHED_FIFO and os.sched_getparam(p.pid).sched_priority == 99
+            assert os.sched_getaffinity(p.pid) == {cpu}
+    finally:
+        thread.stop()
+    assert all(p.poll() is not None for p in thread.probes)
