@@ -30,7 +30,7 @@ from ..models import analyze, ensure_model
 from .process_table import VENV_BIN, realtime_available
 from .procs import ManagedProcess, describe_exit
 from ..scoring.results import fmt, print_results
-from ..scoring.scenario import Scenario, progress_printer
+from ..scoring.scenario import Scenario, progress_printer, wait_for_message
 from ..scoring.tasks import TASKS, load_task_file, make_task
 from ..scoring.timing import windows_for
 
@@ -144,6 +144,10 @@ class Rig:
     def __init__(self, procs: dict[str, ManagedProcess], url: str, start_guard_s: float):
         self.procs = procs
         self.lc = lcm.LCM(url)
+        # Signals (a stop, a child's death) wake the LCM waits through this pipe,
+        # whichever thread the kernel gives them to.
+        self.wake_r, self.wake_w = os.pipe()
+        os.set_blocking(self.wake_w, False)
         self.running: set[int] = set()     # pids that reported RUNNING
         self.first_arm_status: float | None = None
         self.start_guard_s = start_guard_s
@@ -172,11 +176,7 @@ class Rig:
         self.stop_signal = signum
 
     def pump(self, ms: int) -> None:
-        try:
-            self.lc.handle_timeout(ms)
-        except OSError:            # a signal interrupted the wait
-            self.check()
-            raise
+        wait_for_message(self.lc, ms / 1000, self.wake_r)
         self.check()
 
     def check(self) -> None:
@@ -318,6 +318,11 @@ def _launch_locked(args, with_scenario: bool, rig_cfg, lock: MachineLock) -> int
     bus = Rig(procs, lcm_url(args.lcm_url), float(process_config("bridge", args.rig)["start_guard_s"]))
     signal.signal(signal.SIGINT, bus.on_signal)
     signal.signal(signal.SIGTERM, bus.on_signal)
+    # A child's death wakes the LCM wait at once, and the check after it names it: polled
+    # alone (every 20 ms in the scenario), it was seen 19-36 ms after a kill -9 of the logger,
+    # and the arm at rest (SIM_TRUTH, 30 Hz) up to 106 ms after it against the test's 100 ms.
+    signal.signal(signal.SIGCHLD, lambda *_: None)
+    previous_wake_fd = signal.set_wakeup_fd(bus.wake_w)
     results, status, failure = [], 0, False
     stalls = MachineStallPublisher(lcm_url(args.lcm_url))
     stalls.start()
@@ -358,6 +363,8 @@ def _launch_locked(args, with_scenario: bool, rig_cfg, lock: MachineLock) -> int
         # Whatever happened (a bug in the scenario included), nothing is left running.
         bus.stop(failure)
         stalls.stop()
+        signal.set_wakeup_fd(previous_wake_fd)
+        signal.signal(signal.SIGCHLD, signal.SIG_DFL)
         realtime.lower_self()
         if failure and (why := stalls.explain()):
             print(why, file=sys.stderr)
@@ -390,7 +397,7 @@ def scenario_tasks(args, rig_cfg) -> list:
 
 def run_scenario(args, bus: Rig, rig_cfg) -> list[dict]:
     tasks = args.scenario_tasks
-    scenario = Scenario(bus.lc, args.rig, args.law, progress=progress_printer())
+    scenario = Scenario(bus.lc, args.rig, args.law, progress=progress_printer(), wake_fd=bus.wake_r)
     results = []
     for task in tasks:
         results.append(scenario.run_task(task, check=bus.check))

@@ -5,6 +5,8 @@ the tracker, millimetres and joint limits from SIM_TRUTH) for the figures of
 from __future__ import annotations
 
 import json
+import os
+import select
 import sys
 import time
 from collections import deque
@@ -37,10 +39,28 @@ DRAIN_TIMEOUT_S = 0.25
 REFERENCE_HISTORY = 200    # published set points kept (4 s at PUBLISH_PERIOD_S)
 
 
+def wait_for_message(lc: lcm.LCM, timeout_s: float, wake_fd: int | None = None) -> bool:
+    """Handle one LCM message if one comes within `timeout_s`; return early, True, when
+    `wake_fd` (signal.set_wakeup_fd's pipe) becomes readable: a signal arrived, whichever
+    thread the kernel gave it to (a child's death among them: the launcher names it at once)."""
+    if wake_fd is None:
+        try:
+            lc.handle_timeout(max(1, int(timeout_s * 1000)))
+            return False
+        except OSError:            # interrupted by a signal
+            return True
+    ready = select.select([lc.fileno(), wake_fd], [], [], timeout_s)[0]
+    if wake_fd in ready:
+        os.read(wake_fd, 4096)
+    if lc.fileno() in ready:
+        lc.handle()
+    return wake_fd in ready
+
 
 class Scenario:
-    def __init__(self, lc: lcm.LCM, rig_name: str, law: str, progress=None):
+    def __init__(self, lc: lcm.LCM, rig_name: str, law: str, progress=None, wake_fd: int | None = None):
         self.lc, self.rig = lc, load_rig(rig_name)
+        self.wake_fd = wake_fd
         self.law = law
         self.progress = progress or (lambda *a: None)
         self.features = None       # latest valid (ee, target) features
@@ -137,11 +157,9 @@ class Scenario:
     # -- the run --------------------------------------------------------------
     def pump(self, until: float, check) -> None:
         while (left := until - time.monotonic()) > 0:
-            try:
-                self.lc.handle_timeout(max(1, int(min(left, 0.01) * 1000)))
-            except OSError:        # interrupted by a signal: let `check` say why
+            if wait_for_message(self.lc, min(left, 0.01), self.wake_fd):   # a signal: `check` says why
+                self._checked = time.monotonic()
                 check()
-                raise
             if time.monotonic() - self._checked > CHECK_PERIOD_S:
                 self._checked = time.monotonic()
                 check()
