@@ -31,10 +31,11 @@ TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
 STOLEN_S = 0.05
 STOLEN_FRACTION = 0.25
 POLL_S = 0.1
-# The probe: a FIFO 99 thread pinned to each vCPU sleeping PROBE_SLEEP_S wakes at
-# most ~1 ms late on an idle or loaded machine (2026-12-16/17 rehearsals); the
-# kernel's hold is 50 ms (49-54 ms measured). A wake-up later than PROBE_GAP_S
-# with less than half of it stolen is the kernel's.
+# The probe: a FIFO 99 process pinned to each vCPU, sleeping PROBE_SLEEP_S. Its late
+# wake-ups in the 2026-12-17 rehearsals (a 1 ms sleep, logging those over 20 ms):
+# 100-103 ms with as much steal (the host's), 49-54 ms with none (the kernel's hold:
+# 50 ms of its 1 s real-time period), and a few a minute of 20-40 ms with none. A
+# wake-up later than PROBE_GAP_S with less than half of it stolen is the kernel's.
 PROBE_SLEEP_S = 0.002
 PROBE_GAP_S = 0.03
 STOLEN, HELD = "stolen", "held"
