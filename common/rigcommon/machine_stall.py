@@ -16,6 +16,7 @@ as real time).
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -111,10 +112,15 @@ def held_stall(line: str) -> Stall | None:
     return Stall(int(cpu), gap_s, float(end) - gap_s, float(end), HELD)
 
 
-def probe(cpu: int) -> None:
-    """One vCPU's probe (python -m rigcommon.machine_stall CPU): pinned, FIFO 99,
+def probe(cpu: int, parent: int) -> None:
+    """One vCPU's probe (python -m rigcommon.machine_stall CPU PARENT_PID): pinned, FIFO 99,
     sleeps PROBE_SLEEP_S and prints each wake-up later than PROBE_GAP_S with the
-    vCPU's steal over it; its parent kills it."""
+    vCPU's steal over it; its parent kills it, and its parent's death does too
+    (a FIFO 99 orphan would outlive a launcher killed by SIGKILL)."""
+    import ctypes
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)       # PR_SET_PDEATHSIG
+    if os.getppid() != parent:                                       # the parent died before that
+        return
     os.sched_setaffinity(0, {cpu})
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(99))
@@ -150,7 +156,7 @@ class StallWatchThread(threading.Thread):
     def start(self) -> None:
         if self.want_probes:
             for cpu in sorted(os.sched_getaffinity(0)):
-                p = subprocess.Popen([sys.executable, "-m", "rigcommon.machine_stall", str(cpu)],
+                p = subprocess.Popen([sys.executable, "-m", "rigcommon.machine_stall", str(cpu), str(os.getpid())],
                                      stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
                 self.probes.append(p)
                 threading.Thread(target=self._read_probe, args=(p,), name=f"stall_probe_{cpu}", daemon=True).start()
@@ -181,4 +187,4 @@ class StallWatchThread(threading.Thread):
 
 
 if __name__ == "__main__":
-    probe(int(sys.argv[1]))
+    probe(int(sys.argv[1]), int(sys.argv[2]))

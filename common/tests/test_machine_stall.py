@@ -2,6 +2,8 @@
 single ticks, from /proc/stat's own counters; a probe's late wake-up without
 steal is the kernel's hold; the probe runs at FIFO 99 on its vCPU."""
 import os
+import subprocess
+import sys
 import time
 
 from rigcommon.machine_stall import HELD, STOLEN, TICK_S, StallWatch, StallWatchThread, held_stall, read_steal
@@ -80,3 +82,31 @@ def test_the_probes_run_at_fifo_99_one_per_vcpu_and_stop_with_the_watch():
     finally:
         thread.stop()
     assert all(p.poll() is not None for p in thread.probes)
+
+
+def test_the_probes_die_with_their_parent_even_by_sigkill():
+    if not StallWatchThread().want_probes:
+        return                     # no SCHED_FIFO here: no probes
+    owner = subprocess.Popen([sys.executable, "-c", "from rigcommon.machine_stall import StallWatchThread; import time; "
+                              "t = StallWatchThread(); t.start(); "
+                              "print(' '.join(str(p.pid) for p in t.probes), flush=True); time.sleep(60)"],
+                             stdout=subprocess.PIPE, text=True)
+    probes = [int(pid) for pid in owner.stdout.readline().split()]
+    assert probes
+    deadline = time.monotonic() + 10          # running: at FIFO 99, past their start-up
+    while time.monotonic() < deadline and not all(os.sched_getscheduler(pid) == os.SCHED_FIFO for pid in probes):
+        time.sleep(0.05)
+    owner.kill()
+    owner.wait()
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and any(alive(pid) for pid in probes):
+        time.sleep(0.05)
+    assert not any(alive(pid) for pid in probes)
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
