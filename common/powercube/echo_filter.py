@@ -19,23 +19,16 @@ the modules keep of odd frames is unchanged.
 """
 from __future__ import annotations
 
-import ctypes
 import socket
-import struct
 
 import can
 from can.interfaces.udp_multicast.utils import pack_message
 
 from powercube.udp_socket import bus_socket
+from rigcommon import socket_filter
+from rigcommon.socket_filter import ACCEPT, DROP, JEQ_K, JGE_K, JGT_K, LD_B_ABS, LD_H_ABS, LD_LEN, LD_W_ABS, RET_K
 
-SO_ATTACH_FILTER = getattr(socket, "SO_ATTACH_FILTER", 26)
 UDP_HEADER = 8                    # a UDP socket's filter sees the datagram from its UDP header
-
-# classic BPF opcodes (linux/filter.h)
-LD_W_ABS, LD_H_ABS, LD_B_ABS, LD_LEN = 0x20, 0x28, 0x30, 0x80
-JEQ_K, JGT_K, JGE_K = 0x15, 0x25, 0x35
-RET_K = 0x06
-ACCEPT, DROP = 0xFFFFFFFF, 0
 ID_TAGS = {0xCC: 1, 0xCD: 2}      # msgpack uint8 / uint16: the encodings of ids 128..65535
 
 
@@ -132,7 +125,5 @@ def attach(bus: can.BusABC, dropped_ids) -> bool:
     with bus_socket(bus) as sock:
         if sock is None:
             return False
-        ins = program(dropped_ids)
-        filters = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *i) for i in ins))
-        sock.setsockopt(socket.SOL_SOCKET, SO_ATTACH_FILTER, struct.pack("HL", len(ins), ctypes.addressof(filters)))
+        socket_filter.attach(sock, program(dropped_ids))
     return True

@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass
 
 from . import realtime
+from .parent_death import die_with_parent
 
 TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
 # A stall: at least 50 ms stolen from one vCPU, at least a quarter of the time
@@ -117,8 +118,7 @@ def probe(cpu: int, parent: int) -> None:
     sleeps PROBE_SLEEP_S and prints each wake-up later than PROBE_GAP_S with the
     vCPU's steal over it; its parent kills it, and its parent's death does too
     (a FIFO 99 orphan would outlive a launcher killed by SIGKILL)."""
-    import ctypes
-    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)       # PR_SET_PDEATHSIG
+    die_with_parent(signal.SIGKILL)
     if os.getppid() != parent:                                       # the parent died before that
         return
     os.sched_setaffinity(0, {cpu})
@@ -146,12 +146,13 @@ class StallWatchThread(threading.Thread):
     99 is allowed) a probe process per vCPU; on_stall(stall) for each stall."""
 
     def __init__(self, on_stall=None, poll_s: float = POLL_S, watch: StallWatch | None = None,
-                 probes: bool = True):
+                 probes: bool | None = None):
+        """probes: None asks whether SCHED_FIFO is available (realtime.available)."""
         super().__init__(name="stall_watch", daemon=True)
         self.watch, self.on_stall, self.poll_s = watch or StallWatch(), on_stall, poll_s
         self._stopping = threading.Event()
         self.probes: list[subprocess.Popen] = []
-        self.want_probes = probes and realtime.available()[0]
+        self.want_probes = realtime.available()[0] if probes is None else probes
 
     def start(self) -> None:
         if self.want_probes:

@@ -14,7 +14,7 @@ import time
 import pytest
 from _pytest.runner import runtestprotocol
 
-from .machine_stall import StallWatch, StallWatchThread, read_steal
+from .machine_stall import HELD, StallWatch, StallWatchThread, read_steal
 
 _WATCH: list[StallWatchThread] = []
 _RERUNS: list[tuple[str, list[str]]] = []     # (test, what stopped the machine during its failed run)
@@ -70,7 +70,7 @@ def pytest_terminal_summary(terminalreporter):
             terminalreporter.line(f"{nodeid}: {'; '.join(stalls)}")
     stalls = _WATCH[0].watch.stalls if _WATCH else []
     if stalls:
-        held = [s for s in stalls if s.kind == "held"]
+        held = [s for s in stalls if s.kind == HELD]
         terminalreporter.line(
             f"machine stalls in this session: the host took a vCPU {len(stalls) - len(held)} times, the kernel held "
             f"a vCPU's real-time threads {len(held)} times (worst {1e3 * max(s.seconds for s in stalls):.0f} ms)")

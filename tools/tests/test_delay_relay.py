@@ -6,8 +6,8 @@ socket filter)."""
 import socket
 import time
 
-from rigtools.orchestration.delay_relay import (ETH_P_IP, PACKET_OUTGOING, SO_TIMESTAMPNS, attach_filter, group_filter,
-                                                read_lateness)
+from rigcommon.socket_filter import attach
+from rigtools.orchestration.delay_relay import ETH_P_IP, PACKET_OUTGOING, SO_TIMESTAMPNS, group_filter, read_lateness
 
 
 def test_the_kernel_stamp_tells_how_late_the_relay_read_a_frame():
@@ -42,7 +42,7 @@ def test_the_kernel_stamp_tells_how_late_the_relay_read_a_frame():
 def test_only_the_lcm_group_from_other_hosts_reaches_the_relay():
     group, own, other = "127.0.0.1", "127.0.0.3", "127.0.0.2"
     raw = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_IP))
-    attach_filter(raw, group_filter(socket.inet_aton(group), socket.inet_aton(own)))
+    attach(raw, group_filter(socket.inet_aton(group), socket.inet_aton(own)))
     raw.bind(("lo", 0))
     senders = {name: socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for name in (other, own)}
     try:

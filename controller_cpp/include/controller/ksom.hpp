@@ -161,8 +161,8 @@ struct KsomServoOptions {
   // that at a still target it fades with the error. Gated as above the pull is full from
   // |ê| = motion_gate_px_s / kp (0.33 px) on, and its leak through the map's inexact null space (a
   // task velocity ∝ K_n) balances the P term off the target: training seed 2 held positioning 0.62 px
-  // off (min-norm map) and 0.47 px (weighted) in the kinematic study. Fading with |ê|, the leak is O(|ê|) like the P term and the target is
-  // reached. 0: the gate above.
+  // off (min-norm map) and 0.47 px (weighted) in the kinematic study. Fading with |ê|, the leak is
+  // O(|ê|) like the P term and the target is reached. 0: the gate above.
   double pull_full_error_px = 0;
   // > 0: far from the target the law moves the joints towards the map's coarse move for the
   // target, θ̇ = kp (θ_map(u_t) − θ) (seed 1's Eq. 28 as the approach), blended with the visual

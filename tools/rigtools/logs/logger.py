@@ -23,9 +23,9 @@ from rigcommon import realtime
 from rigcommon.config import REPO_ROOT, RIG_NAMES, config_hash, lcm_url
 from rigcommon.heartbeat import Heartbeat
 from rigcommon.netns import require_isolated
+from rigcommon.parent_death import die_with_parent
 
 from .recv_buffer import requested_recv_buf, socket_recv_buffers
-from ..orchestration.procs import die_with_parent
 from .logfile import DEFAULT_LEVEL, SUFFIX, sidecar
 from ..messages import log_stats
 

@@ -8,8 +8,8 @@ host's link (which sees them before netfilter), holds each for a delay drawn
 uniformly from [mean − jitter, mean + jitter] counted from the kernel's
 receive stamp, and delivers it to the host's own sockets (multicast TTL 0,
 loopback on). Its stats give the delay it applied and its own lateness:
-reading a frame after the kernel stamped it, and sending after it was due. As with netem's jitter, small
-messages may overtake each other; the fragments of a large LCM message
+reading a frame after the kernel stamped it, and sending after it was due.
+As with netem's jitter, small messages may overtake each other; the fragments of a large LCM message
 (LC03: camera frames) share their first fragment's delay and never overtake
 an earlier large message of the same sender, because LCM reassembles one
 fragmented message per sender at a time. The links' MTU is raised so that
@@ -20,7 +20,6 @@ one LCM datagram is one frame.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import heapq
 import json
 import random
@@ -31,29 +30,22 @@ import struct
 import sys
 import time
 
+from rigcommon.socket_filter import ACCEPT, DROP, JEQ_K, LD_B_ABS, LD_H_ABS, LD_W_ABS, RET_K, attach
+
 ETH_P_IP = 0x0800
 PACKET_OUTGOING = 4
 SO_TIMESTAMPNS = 35        # Linux's value (SCM_TIMESTAMPNS too); Python's socket module does not name it
 
 
-SO_ATTACH_FILTER = 26
-
-
 def group_filter(group: bytes, own: bytes) -> list[tuple[int, int, int, int]]:
-    """Classic BPF (code, jt, jf, k) on the Ethernet frame: only IPv4 UDP to `group` from
-    another host reaches the relay, which otherwise reads every IPv4 frame on the link in
-    Python at FIFO priority (the FIFO load is what a slow host runs short of)."""
-    ld_h, ld_b, ld_w, jeq, ret = 0x28, 0x30, 0x20, 0x15, 0x06
-    return [(ld_h, 0, 0, 12), (jeq, 0, 7, ETH_P_IP),                       # ethertype
-            (ld_b, 0, 0, 14 + 9), (jeq, 0, 5, socket.IPPROTO_UDP),         # protocol
-            (ld_w, 0, 0, 14 + 16), (jeq, 0, 3, int.from_bytes(group, "big")),   # destination
-            (ld_w, 0, 0, 14 + 12), (jeq, 1, 0, int.from_bytes(own, "big")),     # source: not this host
-            (ret, 0, 0, 0xFFFFFFFF), (ret, 0, 0, 0)]
-
-
-def attach_filter(sock: socket.socket, program) -> None:
-    code = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *i) for i in program))
-    sock.setsockopt(socket.SOL_SOCKET, SO_ATTACH_FILTER, struct.pack("HL", len(program), ctypes.addressof(code)))
+    """Classic BPF on the Ethernet frame: only IPv4 UDP to `group` from another host
+    reaches the relay, which otherwise reads every IPv4 frame on the link in Python at
+    FIFO priority (the FIFO load is what a slow host runs short of)."""
+    return [(LD_H_ABS, 0, 0, 12), (JEQ_K, 0, 7, ETH_P_IP),                            # ethertype
+            (LD_B_ABS, 0, 0, 14 + 9), (JEQ_K, 0, 5, socket.IPPROTO_UDP),              # protocol
+            (LD_W_ABS, 0, 0, 14 + 16), (JEQ_K, 0, 3, int.from_bytes(group, "big")),   # destination
+            (LD_W_ABS, 0, 0, 14 + 12), (JEQ_K, 1, 0, int.from_bytes(own, "big")),     # source: not this host
+            (RET_K, 0, 0, ACCEPT), (RET_K, 0, 0, DROP)]
 
 
 def read_lateness(ancillary, wall_now: float) -> float:
@@ -127,7 +119,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     group, own = socket.inet_aton(args.group), socket.inet_aton(args.own)
     raw = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_IP))
-    attach_filter(raw, group_filter(group, own))
+    attach(raw, group_filter(group, own))
     raw.bind((args.iface, 0))
     raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
     raw.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)

@@ -11,6 +11,7 @@ import json
 import os
 import signal
 import sys
+import threading
 import time
 from datetime import datetime
 from pathlib import Path
@@ -224,17 +225,19 @@ class MachineStallPublisher:
     real-time threads), from a thread with its own LCM instance: the log then
     holds it, and the scored windows around it are marked invalid."""
 
-    def __init__(self, url: str):
+    def __init__(self, url: str, probes: bool):
         self.lc, self.seq = lcm.LCM(url), 0
-        self.thread = StallWatchThread(on_stall=self.publish)
+        self._lock = threading.Lock()      # called from the watch thread and the probes' readers
+        self.thread = StallWatchThread(on_stall=self.publish, probes=probes)
 
     def publish(self, stall: Stall) -> None:
         m = rig.machine_stall_t()
-        m.utime, m.seq, m.cpu = int(stall.end * 1e6), self.seq, stall.cpu
+        m.cpu, m.utime = stall.cpu, int(stall.end * 1e6)
         m.kind = m.HELD if stall.kind == HELD else m.STOLEN
         m.seconds, m.interval_s = stall.seconds, stall.end - stall.start
-        self.lc.publish(channel("machine_stall"), m.encode())
-        self.seq += 1
+        with self._lock:
+            m.seq, self.seq = self.seq, self.seq + 1
+            self.lc.publish(channel("machine_stall"), m.encode())
 
     def start(self) -> None:
         self.thread.start()
@@ -324,7 +327,7 @@ def _launch_locked(args, with_scenario: bool, rig_cfg, lock: MachineLock) -> int
     signal.signal(signal.SIGCHLD, lambda *_: None)
     previous_wake_fd = signal.set_wakeup_fd(bus.wake_w)
     results, status, failure = [], 0, False
-    stalls = MachineStallPublisher(lcm_url(args.lcm_url))
+    stalls = MachineStallPublisher(lcm_url(args.lcm_url), probes=fifo)   # a probe below FIFO 99 proves nothing
     stalls.start()
     try:
         bus.start(say)

@@ -2,24 +2,18 @@
 with its output in a file (openpilot's manager / procman, minus respawn)."""
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rigcommon.parent_death import die_with_parent
 
-PR_SET_PDEATHSIG = 1
+
 # numpy's OpenBLAS would start a spinning worker thread per core in every
 # process, inheriting SCHED_FIFO; the rig's matrices are 7×7 at most.
 SINGLE_THREADED_MATHS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-
-
-def die_with_parent() -> None:
-    """preexec_fn: the child gets SIGTERM if the launcher itself dies (even by
-    SIGKILL), so no process of the rig is ever orphaned."""
-    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 @dataclass

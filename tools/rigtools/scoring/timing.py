@@ -2,8 +2,8 @@
 
 A window is invalid when the simulator lagged the wall clock inside it
 (SIM_LAG), the machine itself stopped a vCPU (MACHINE_STALL: the host took
-it, or the kernel held its real-time threads), or a camera delivered less than CAMERA_RATE_FRACTION of its
-configured rate (its frames as the logger received them). Beside that, what
+it, or the kernel held its real-time threads), or a camera delivered less
+than CAMERA_RATE_FRACTION of its configured rate (its frames as the logger received them). Beside that, what
 the window's ARM_STATUS said of its own freshness: statuses the bridge
 flagged STALE and the p99 age of the positions (ARM_STATUS_AGE). Rates and
 ages come from the log, not from a process's opinion of itself.
