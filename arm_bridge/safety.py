@@ -33,6 +33,9 @@ class Settings:
     current_scale: float = 1.0
     limit_braking_gain: float = 5.0
     limit_deceleration_fraction: float = 0.5
+    # current / torque mode: the stopping point is planned this much later (the joint carried on at
+    # its speed), so that a next cycle or brake command that comes late still stops it in time
+    limit_reaction_s: float = 0.0
     overspeed_fraction: float = 0.8   # current mode: no push along the motion above this share of max velocity
     velocity_window_s: float = 0.005  # velocity from positions (no velocity poll): difference over this
     poll: tuple = ("velocity", "current")
@@ -73,6 +76,8 @@ class Settings:
                               f"it must be at most half of module_watchdog_s ({1e3 * s.module_watchdog_s:g} ms)")
         if not 0 < s.ack_wait_fraction < 1:
             raise ConfigError(f"{where}: ack_wait_fraction must be in (0, 1): the cycle needs time to publish")
+        if s.limit_reaction_s < 0:
+            raise ConfigError(f"{where}: limit_reaction_s must be >= 0")
         if s.max_value_age_s < s.period:
             raise ConfigError(f"{where}: max_value_age_s must be at least one cycle")
         return s
@@ -217,8 +222,9 @@ class SafetyBoundary:
     * current / torque (torque / k_t): clip to ±max_current. Near a limit the
       position is extrapolated over the data's age plus one cycle (the
       reaction time), p = q + q̇·(age + T); when the stopping point at the
-      planned deceleration, p + q̇|q̇|/(2·f·a), lies beyond the margin, full
-      current against the motion, and no current along it once the stopping
+      planned deceleration, p + q̇|q̇|/(2·f·a), carried on for a late next
+      cycle (q̇·limit_reaction_s), lies beyond the margin, full current
+      against the motion, and no current along it once the stopping
       point moved on by q̇·module_watchdog_s does (a bridge that stalls leaves
       the module its last current until the module's watchdog); inside the
       margin a wall that pushes back,
@@ -306,9 +312,10 @@ class SafetyBoundary:
                 x = min(x, 0.0)
             elif vel < 0 and stop + stall < lim.lo:
                 x = max(x, 0.0)
-            if vel > 0 and stop > lim.hi:
+            late = vel * self.s.limit_reaction_s
+            if vel > 0 and stop + late > lim.hi:
                 x = -imax                      # brake now, or it will not stop inside the margin
-            elif vel < 0 and stop < lim.lo:
+            elif vel < 0 and stop + late < lim.lo:
                 x = imax
             if p > lim.hi:
                 x = min(x, -wall * (p - lim.hi) - g * vel)

@@ -14,6 +14,7 @@ powercube7:
   current_scale: 1.0          # fraction of max_current allowed
   limit_braking_gain: 5.0     # A per rad/s, current mode, moving outwards inside the margin
   limit_deceleration_fraction: 0.5  # plan limit stops at this part of max_acceleration
+  limit_reaction_s: 0.03      # current/torque mode: brake as if the next cycle came this late (see vertical2)
   velocity_window_s: 0.02     # velocity from the motion acks' positions over this window
   # Parameters polled round-robin (0x41 velocity, 0x4D current). The velocity comes from the motion
   # acks' positions: polling it too was 7 more requests and replies a cycle, ~1400 frames/s that
@@ -43,6 +44,12 @@ vertical2:
   current_scale: 1.0
   limit_braking_gain: 5.0
   limit_deceleration_fraction: 0.5
+  # Torque mode brakes as if the next cycle (or the brake command's arrival) came 30 ms late: 0 braked at
+  # the last moment, and a fresh-clone CI run (2026-12-24, one core busy, no machine stall named) took
+  # joint 2 from 3.5 rad/s through the whole 5 deg margin to 0.03 deg past its soft limit (the margin is
+  # 25 ms at that speed). 30 ms is the machine-stall threshold (rigcommon.machine_stall); with the margin
+  # a cycle 55 ms late still stops inside, above the kernel's 49-54 ms holds measured on 2026-12-17.
+  limit_reaction_s: 0.03
   velocity_window_s: 0.01     # velocity from the acks' positions over 10 ms (its age: half of it;
                               # over 4 ms, acks bunched by a late wake-up gave 2.8x the true speed)
   # Velocity from the acks' positions and arrival times; current is the applied

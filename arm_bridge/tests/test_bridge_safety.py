@@ -41,6 +41,8 @@ def test_settings_from_both_rig_sections():
     with pytest.raises(ConfigError, match="at most half of module_watchdog_s"):
         Settings.from_config({"cycle_hz": 20, "module_watchdog_s": 0.06})
     Settings.from_config({"cycle_hz": 34, "module_watchdog_s": 0.06, "max_value_age_s": 0.05})
+    with pytest.raises(ConfigError, match="limit_reaction_s must be >= 0"):
+        Settings.from_config({"limit_reaction_s": -0.01})
     with pytest.raises(ConfigError, match="ack_wait_fraction"):
         Settings.from_config({"ack_wait_fraction": 1.0})
     with pytest.raises(ConfigError, match="max_value_age_s"):
@@ -173,6 +175,20 @@ def test_current_mode_brakes_before_the_margin_from_extrapolated_data():
     # moving away from a limit is never braked
     p = b.plan(0.0, cmd([-1.0, 1.0], mode=CUR), 0.0, [0.9, -0.9], [-1.5, 1.5])
     assert p.values == [-1.0, 1.0]
+
+
+def test_current_mode_brakes_earlier_by_the_reaction_allowance():
+    """limit_reaction_s: the stopping point as if the joint carried on that long before the next
+    cycle, so a late cycle still stops it inside the margin."""
+    b = SafetyBoundary(limits(margin=0.1), settings(limit_reaction_s=0.03))
+    # 1.5 rad/s towards hi = 1: stop at q + 0.015 + 0.28; 30 ms later 0.045 rad further: brake beyond q = 0.66
+    p = b.plan(0.0, cmd([1.0, 1.0], mode=CUR), 0.0, [0.65, 0.67], [1.5, 1.5])
+    assert p.values == [0.0, -4.0]      # 0.65: no push (the watchdog rule) but no brake yet
+    p = b.plan(0.0, cmd([-1.0, -1.0], mode=CUR), 0.0, [-0.65, -0.67], [-1.5, -1.5])
+    assert p.values == [0.0, 4.0]
+    # at rest the allowance is nothing: the wall inside the margin is the same
+    p = b.plan(0.0, cmd([4.0, 4.0], mode=CUR), 0.0, [1.05, 0.0], [0.0, 0.0])
+    assert p.values == [pytest.approx(-2.0), 4.0]
 
 
 def test_current_mode_wall_inside_the_margin_holds_against_a_push():

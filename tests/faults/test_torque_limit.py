@@ -2,8 +2,8 @@
 bridge's limits act before the module's. vertical2's joint 2 is pushed
 outwards with a constant torque (plus gravity) until it reaches its limit and
 beyond the time it needs to stop; the bridge brakes it from extrapolated data
-(age + one cycle) and holds it with its wall inside joint_limit_margin_deg, so
-no module ever reports BEYOND_SOFT and the bridge never faults."""
+(age + one cycle, + limit_reaction_s for a late next cycle) and holds it
+with its wall inside joint_limit_margin_deg, so no module ever reports BEYOND_SOFT and the bridge never faults."""
 import math
 import sys
 import time
@@ -50,10 +50,10 @@ def test_torque_mode_stops_inside_the_margin_under_load(tmp_path, fault_row):
     faults = sum(1 for s in statuses if s.bridge_state == rig.joint_status_t.FAULT)
     lowest = float(q2.min()) if q2.size else float("nan")
     inside = lowest - joint.min                      # > 0: the soft limit was never reached
-    # it did get to the limit's margin band: the wall holds it at the band's edge, so within 0.5°
-    # of it counts (measured: 4.98° inside with the bridge below the physics thread, 5.00° with
-    # it above, CI 2026-12-16)
-    reached_margin = lowest < joint.min + margin + math.radians(0.5)
+    # it did get to the limit's margin band: the bridge holds it just outside the band's edge, so
+    # within 1° of it counts (measured: 0.62-0.77° outside it with limit_reaction_s 0.03, in 8
+    # runs, 2026-12-24; 0.12-0.19° with 0, which let one CI run through the whole band)
+    reached_margin = lowest < joint.min + margin + math.radians(1.0)
     ok = bool(q2.size) and beyond == 0 and faults == 0 and inside > 0 and reached_margin
     fault_row("torque mode driven into a joint limit, one core busy",
               f"vertical2 joint 2 pushed outwards at {-push} N·m (plus gravity) for 4 s, one core busy "
