@@ -37,6 +37,14 @@ void axis_kernel(double sigma, int n, std::vector<double>& out) {
   for (int k = 0; k < n; ++k) out[k] = std::exp(-static_cast<double>(k * k) / (2 * sigma * sigma));
 }
 
+// sum[k] = Σ_i h_i · rows[i][k] for k < Len, node after node (as Eigen's += sums them: the same result).
+template <int Len>
+void accumulate(double* sum, const double* const* rows, const double* h, int count) {
+  using Block = Eigen::Array<double, Len, 1>;
+  Eigen::Map<Block, Eigen::Aligned16> acc(sum);
+  for (int i = 0; i < count; ++i) acc += h[i] * Eigen::Map<const Block, Eigen::Aligned16>(rows[i]);
+}
+
 }  // namespace
 
 KsomTrainer::KsomTrainer(KsomModel& model, const ForwardMap& forward, const Vec6& q_min,
@@ -160,6 +168,7 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_
                                 std::to_string(model.refined_servo_sigma) + ", the controller is set to " +
                                 std::to_string(servo_sigma));
   blended_.resize(n);
+  servo_blocks_.assign(static_cast<size_t>(n) * kServoStride, 0.0);
   coarse_.resize(n);
   null_.resize(n);
   offset_.resize(n);
@@ -212,6 +221,14 @@ void KsomServoMap::derive(int idx) {
     if (svd.singularValues()[r] > 1e-12 * svd.singularValues()[0])
       g += svd.matrixV().col(r) * svd.matrixU().col(r).transpose() / svd.singularValues()[r];
   pinv_[idx] = g * w_sqrt_.asDiagonal();
+  pack(idx);
+}
+
+void KsomServoMap::pack(int idx) {
+  double* block = servo_blocks_.data() + static_cast<size_t>(idx) * kServoStride;
+  Eigen::Map<Mat64>{block} = blended_[idx];
+  Eigen::Map<Eigen::Matrix<double, 4, 6>>{block + kBlockA} = pinv_[idx];
+  Eigen::Map<Vec6>{block + 2 * kBlockA} = offset_[idx];
 }
 
 KsomModel KsomServoMap::refined_model() const {
@@ -328,25 +345,24 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
   const bool need_null = with_null || o.null_gain > 0 || o.delay_compensation;
   const double s = kernel(u, start, o, out.winner);
   if (s <= 0) return winner_only(u, out);
-  out.A.setZero();
-  out.G.setZero();
-  Vec6 offset = Vec6::Zero();
+  // Σ h_γ [Ā_γ | Ḡ_γ | offset_γ], node after node as Eigen's += sums them (the same result).
+  alignas(32) std::array<double, kBlockNull> sum{};
+  std::array<const double*, 64> rows;
+  for (int i = 0; i < kernel_count_; ++i)
+    rows[i] = servo_blocks_.data() + static_cast<size_t>(kernel_nodes_[i]) * kServoStride;
+  if (need_null)
+    accumulate<kBlockNull>(sum.data(), rows.data(), kernel_h_.data(), kernel_count_);
+  else
+    accumulate<kBlockA>(sum.data(), rows.data(), kernel_h_.data(), kernel_count_);
   Mat64 coarse = Mat64::Zero();
+  if (need_null && refined_)
+    for (int i = 0; i < kernel_count_; ++i) coarse.noalias() += kernel_h_[i] * coarse_[kernel_nodes_[i]];
   out.nodes = kernel_count_;
-  for (int i = 0; i < kernel_count_; ++i) {
-    const double h = kernel_h_[i];
-    const int j = kernel_nodes_[i];
-    out.A.noalias() += h * blended_[j];
-    if (need_null) {
-      out.G.noalias() += h * pinv_[j];
-      offset.noalias() += h * offset_[j];
-      if (refined_) coarse.noalias() += h * coarse_[j];
-    }
-  }
   const double inv = 1 / s;
-  out.A *= inv;
+  out.A = Eigen::Map<const Mat64>(sum.data()) * inv;
   if (need_null) {
-    out.G *= inv;
+    out.G = Eigen::Map<const Eigen::Matrix<double, 4, 6>>(sum.data() + kBlockA) * inv;
+    const Eigen::Map<const Vec6> offset(sum.data() + 2 * kBlockA);
     out.theta_map.noalias() = inv * offset + (refined_ ? Mat64(inv * coarse) : out.A) * u;
     // N = I − Ā Ḡ: at a node exactly the node's projector (Ā_γ G_γ = I − N_γ);
     // formed only for diagnostics — the law applies it to a vector (null_step).
