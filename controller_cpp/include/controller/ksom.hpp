@@ -279,7 +279,8 @@ class KsomServoMap {
   std::vector<Vec6> offset_;
   std::vector<Eigen::Matrix<double, 4, 6>> pinv_;
   // Per node [Ā_γ | Ḡ_γ | offset_γ] (column-major) in one block of one array, as the blend reads
-  // them (the three per-node vectors cost the blend a third of its time, measured 2026-12-24).
+  // them: read from the three vectors above, search, kernel and blend took 302 ns, now 279 ns
+  // (controller_bench, 2026-12-24).
   static constexpr int kBlockA = 24, kBlockNull = 54, kServoStride = 56;   // Ā; Ā, Ḡ, offset; aligned
   std::vector<double, Eigen::aligned_allocator<double>> servo_blocks_;
   void pack(int node);
