@@ -142,8 +142,9 @@ TEST(KsomRefine, IgnoresMotionsBelowTheThreshold) {
   KsomBlend before, after;
   map.blend(u, -1, o, before);
   const Vec6 dtheta = before.A * Vec4(1, 0, 0, 0);
-  EXPECT_EQ(map.refine(u, -1, o, plant.J * dtheta, dtheta, KsomRefineSettings{.min_du_px = 1e3}),
-            RefineOutcome::too_small);
+  KsomRefineSettings deaf;
+  deaf.min_du_px = 1e3;
+  EXPECT_EQ(map.refine(u, -1, o, plant.J * dtheta, dtheta, deaf), RefineOutcome::too_small);
   map.blend(u, -1, o, after);
   EXPECT_EQ(before.A, after.A);
 }
@@ -172,7 +173,9 @@ TEST(KsomRefine, NeverFlipsTheSignOfATaskEigenvalue) {
   fresh.blend(u, -1, o, ideal);
   const Vec4 v = plant.P * Vec4(4, -3, 2, 1);
   const Vec6 dtheta = ideal.A * v;
-  const KsomRefineSettings bold{.rate = 0.9, .min_du_px = 2, .max_change = 10, .min_eigenvalue = 0.2};
+  KsomRefineSettings bold;
+  bold.rate = 0.9;
+  bold.max_change = 10;
   EXPECT_EQ(fresh.refine(u, -1, o, -plant.J * dtheta, dtheta, bold), RefineOutcome::not_positive);
   fresh.blend(u, -1, o, kept);
   EXPECT_EQ(ideal.A, kept.A);
@@ -188,8 +191,9 @@ TEST(KsomRefine, EachUpdateIsBounded) {
   const Mat64 before = map.inverse_jacobian(node);
   Vec4 du = plant.P * Vec4(30, 10, -20, 5);
   du *= 0.5 * map.node_spacing() / du.norm();                // within one node spacing: learnt
-  ASSERT_EQ(map.refine(m.w[node], node, o, du, 50 * plant.J_pinv * du, KsomRefineSettings{.max_change = 0.1}),
-            RefineOutcome::accepted);
+  KsomRefineSettings small_steps;
+  small_steps.max_change = 0.1;
+  ASSERT_EQ(map.refine(m.w[node], node, o, du, 50 * plant.J_pinv * du, small_steps), RefineOutcome::accepted);
   EXPECT_LE((map.inverse_jacobian(node) - before).norm(), 0.1 * before.norm() * (1 + 1e-12));
   EXPECT_GT((map.inverse_jacobian(node) - before).norm(), 0.09 * before.norm());
 }
