@@ -228,6 +228,20 @@ def test_watchdog_zero_velocity_zero_current_hold_position():
     assert p.watchdog and (p.kind, p.values) == ("ramp", [0.2, 0.1])
 
 
+def test_watchdog_zero_current_still_meets_the_limits():
+    """A controller that falls silent in torque mode: zero current, but a joint that falls
+    (gravity) towards a limit is braked, and inside the margin the wall pushes back. A CI run
+    saw the zero current of this watchdog let vertical2's joint 2 fall through its whole margin
+    to 0.01° past the soft limit, its test's publisher off the CPU for 400 ms."""
+    b = SafetyBoundary(limits(margin=0.1), settings())
+    p = b.plan(0.11, cmd([-1.0, -1.0], mode=T), 0.0, [-0.72, -1.05], [-1.5, 0.0])
+    assert p.watchdog and "watchdog" in p.message
+    assert p.values == [4.0, pytest.approx(2.0)]            # brake; half way into the margin: half the wall
+    assert p.applied == [2.0, pytest.approx(1.0)]           # in the command's units (N·m, k_t 0.5)
+    p = b.plan(0.11, cmd([1.0, 1.0], mode=CUR), 0.0, [0.0, 0.5], [0.0, -1.0])
+    assert p.watchdog and p.values == [0.0, 0.0]            # away from the limits: nothing but zero
+
+
 def test_limits_from_config_apply_margin_and_scale():
     r = load_rig("powercube7")
     s = Settings(joint_limit_margin_deg=2.0, velocity_scale=0.5)

@@ -3,7 +3,9 @@ bridge's limits act before the module's. vertical2's joint 2 is pushed
 outwards with a constant torque (plus gravity) until it reaches its limit and
 beyond the time it needs to stop; the bridge brakes it from extrapolated data
 (age + one cycle, + limit_reaction_s for a late next cycle) and holds it
-with its wall inside joint_limit_margin_deg, so no module ever reports BEYOND_SOFT and the bridge never faults."""
+with its wall inside joint_limit_margin_deg, so no module ever reports BEYOND_SOFT and the bridge never faults.
+0.8 s in, the commands stop for 1 s: in the bridge's watchdog (zero current) joint 1, swinging,
+drags joint 2 on into the margin, where the brake and the wall still hold it."""
 import math
 import sys
 import time
@@ -33,34 +35,55 @@ def test_torque_mode_stops_inside_the_margin_under_load(tmp_path, fault_row):
     joint = cfg.joints[1]
     margin = math.radians(process_config("bridge", "vertical2")["joint_limit_margin_deg"])
     push = -2.0          # N·m outwards on joint 2 (towards min_deg), 40 % of k_t·max_current, gravity on top
+    # 1 s without commands, 0.8 s into the push, while joint 1 (no torque) swings and drags joint 2 on
+    # outwards: with the watchdog's bare zero current joint 2 crossed its soft limit in 3 of 3 runs
+    # (0.01-0.03° past it, 2026-12-24; 2 of 3 at 0.6 s or 1.0 s), as a CI run's publisher did when it
+    # was off the CPU for 400 ms 1.0 s into the push
+    silent_at, silence = 0.8, 1.0
     bus = Bus(keep=("ARM_STATUS",))
     # One core kept busy, ended by PID on exit; not a second one when a busy CI rehearsal already has it.
     with one_core_busy(seconds=60) as (busy_before, added), \
             started(["sim_arm", "arm_bridge"], "vertical2", tmp_path, bus):
         wait_accepting(bus)
-        seq, end = 0, time.monotonic() + 4.0
+        seq, end = 0, time.monotonic() + silent_at
+        while time.monotonic() < end:
+            publish_torque(bus, [0.0, push], seq)
+            seq += 1
+            bus.spin(0.01)
+        silent_from = time.time() * 1e6
+        silent_us = (silent_from, silent_from + silence * 1e6)
+        bus.spin(silence)
+        end = time.monotonic() + 4.0 - silent_at
         while time.monotonic() < end:
             publish_torque(bus, [0.0, push], seq)
             seq += 1
             bus.spin(0.01)
     statuses = [s for s in bus.kept["ARM_STATUS"] if s.command_mode == rig.joint_command_t.TORQUE]
     q2 = np.array([s.position[1] for s in statuses])
+    pushed = np.array([not silent_us[0] <= s.utime < silent_us[1] for s in statuses])
     words = [s.module_state[1] for s in statuses]
     beyond = sum(1 for w in words if w & c.ST_BEYOND_SOFT)
     faults = sum(1 for s in statuses if s.bridge_state == rig.joint_status_t.FAULT)
+    watchdog = sum(1 for s in statuses if s.bridge_state == rig.joint_status_t.WATCHDOG)
     lowest = float(q2.min()) if q2.size else float("nan")
     inside = lowest - joint.min                      # > 0: the soft limit was never reached
-    # it did get to the limit's margin band: the bridge holds it just outside the band's edge, so
-    # within 1° of it counts (measured: 0.62-0.77° outside it with limit_reaction_s 0.03, in 8
-    # runs, 2026-12-24; 0.12-0.19° with 0, which let one CI run through the whole band)
-    reached_margin = lowest < joint.min + margin + math.radians(1.0)
-    ok = bool(q2.size) and beyond == 0 and faults == 0 and inside > 0 and reached_margin
+    # while pushed it did get to the limit's margin band: the bridge holds it just outside the band's
+    # edge, so within 1° of it counts (measured: 0.62-0.77° outside it with limit_reaction_s 0.03, in
+    # 8 runs, 2026-12-24; 0.12-0.19° with 0, which let one CI run through the whole band)
+    reached_margin = bool(pushed.any()) and float(q2[pushed].min()) < joint.min + margin + math.radians(1.0)
+    # the silence is 10 command timeouts (100 ms each): most of its 1 kHz statuses say WATCHDOG
+    went_silent = watchdog > 0.5 * silence * 1e3
+    ok = bool(q2.size) and beyond == 0 and faults == 0 and inside > 0 and reached_margin and went_silent
     fault_row("torque mode driven into a joint limit, one core busy",
-              f"vertical2 joint 2 pushed outwards at {-push} N·m (plus gravity) for 4 s, one core busy "
-              f"({'a Python busy loop' if added else 'already'}: {busy_before:.1f} CPUs busy before)", "the bridge brakes from extrapolated data and holds the joint inside its "
-              "margin: no BEYOND_SOFT, no FAULT",
+              f"vertical2 joint 2 pushed outwards at {-push} N·m (plus gravity) for 4 s, with {silence:g} s "
+              f"without commands {silent_at:g} s in (the bridge's watchdog; joint 1 swinging), one core busy "
+              f"({'a Python busy loop' if added else 'already'}: {busy_before:.1f} CPUs busy before)",
+              "the bridge brakes from extrapolated data and holds the joint inside its margin, "
+              "in its watchdog too: no BEYOND_SOFT, no FAULT",
               f"closest {math.degrees(inside):.2f}° to the soft limit (margin "
-              f"{math.degrees(margin):.0f}°); BEYOND_SOFT in {beyond} statuses; FAULT in {faults}", ok)
+              f"{math.degrees(margin):.0f}°); BEYOND_SOFT in {beyond} statuses; FAULT in {faults}; "
+              f"WATCHDOG in {watchdog}", ok)
     assert q2.size > 100
-    assert reached_margin, f"joint 2 got only to {math.degrees(lowest):.1f}°"
+    assert reached_margin, f"joint 2 got only to {math.degrees(float(q2[pushed].min())):.1f}° while pushed"
+    assert went_silent, f"only {watchdog} statuses in WATCHDOG"
     assert beyond == 0 and faults == 0 and inside > 0, (math.degrees(inside), beyond, faults)
