@@ -235,9 +235,10 @@ class SafetyBoundary:
       −gain·(q̇ − v_max);
     * position: the target clipped into the margin;
     * watchdog: no valid command for command_timeout_s → zero velocity
-      (velocity mode), zero current through the limits above (torque/current
-      mode: a gravity-loaded joint that falls still meets the brake and the
-      wall), hold (position).
+      (velocity mode); torque/current mode: the joints held (FRAMP) where the
+      watchdog found them, as before the first command (zero current would let
+      a gravity-loaded arm fall, or a moving joint coast on into its limit),
+      no command applied; position: hold.
     """
 
     def __init__(self, limits: list[JointLimits], settings: Settings):
@@ -262,8 +263,11 @@ class SafetyBoundary:
             if mode == "velocity":
                 return Plan("velocity", [0.0] * n, [0.0] * n, True, msg)
             if mode in ("current", "torque"):
-                # zero current, but the limits still act: a vertical arm falls under gravity
-                return self._current_plan(mode, [0.0] * n, q, qd, ages, True, msg)
+                # not zero current: a gravity-loaded arm would fall, or coast on into a limit
+                if self.hold is None:
+                    self.latch(list(q))
+                return Plan("ramp", list(self.hold), [0.0] * n, True,
+                            msg + "; holding the joints where it found them")
             self.latch(list(q))
             return Plan("ramp", list(self.hold), list(self.hold), True, msg)
         self.hold = None
@@ -273,16 +277,12 @@ class SafetyBoundary:
         if mode == "position":
             t = [min(max(x, lim.lo), lim.hi) for x, lim in zip(cmd.value, self.limits)]
             return Plan("ramp", t, t, clamped=[a != b for a, b in zip(t, cmd.value)])
-        return self._current_plan(mode, list(cmd.value), q, qd, ages)
-
-    def _current_plan(self, mode: str, value: list[float], q, qd, ages, watchdog=False, message="") -> Plan:
-        """`value` in the command's units (torque mode: N·m) through the current limits."""
         currents = [x / lim.torque_constant if mode == "torque" else x
-                    for x, lim in zip(value, self.limits)]
-        i = self._current(currents, q, qd, ages or [0.0] * len(self.limits))
+                    for x, lim in zip(cmd.value, self.limits)]
+        i = self._current(currents, q, qd, ages or [0.0] * n)
         applied = [x * lim.torque_constant if mode == "torque" else x
                    for x, lim in zip(i, self.limits)]
-        return Plan("current", i, applied, watchdog, message, clamped=[a != b for a, b in zip(i, currents)])
+        return Plan("current", i, applied, clamped=[a != b for a, b in zip(i, currents)])
 
     def _velocity(self, v: list[float], q, qd) -> list[float]:
         out = []

@@ -6,7 +6,7 @@ powercube7:
                               # on the 1 Mbit/s bus: 7 motions, 7 acks, 7 polls and replies, a refresh)
   module_timeout_s: 0.1       # no reply from a module for this long -> FAULT (the emulator on a
                               # loaded 2-core machine can be descheduled for 60+ ms)
-  command_timeout_s: 0.1      # bridge watchdog: no valid command -> zero velocity/current
+  command_timeout_s: 0.1      # bridge watchdog: no valid command -> zero velocity / hold (torque, current, position)
   staleness_s: 0.5            # commands whose utime is older than this are rejected
   start_guard_s: 0.25         # Drake's start guard after the first status
   joint_limit_margin_deg: 2.0 # decelerate to stop this far inside the Table 1 limits

@@ -126,15 +126,19 @@ def test_watchdog_zeroes_velocity_and_resumes():
         assert s.command_applied == pytest.approx([0.2] * 7)
 
 
-def test_watchdog_zeroes_current_in_torque_mode():
+def test_watchdog_holds_the_joints_in_torque_mode():
     with Harness("vertical2", module_timeout_s=0.3) as h:
         h.past_guard()
         h.stream([0.5, 0.5], 0.1, mode=T)
         s = h.wait_status(lambda s: s.bridge_state == S.WATCHDOG)
-        assert list(s.command_applied) == [0.0, 0.0]
+        assert list(s.command_applied) == [0.0, 0.0] and "holding" in s.message
         h.spin(0.05)
+        with h.mbus.lock:       # FRAMP: each module's ramp towards a held position, no current
+            assert all(m.drive.kind == "velocity" and m.drive.target_position is not None for m in h.modules)
+        h.stream([0.5, 0.5], 0.1, mode=T)
+        s = h.wait_status(lambda s: s.bridge_state == S.OK)
         with h.mbus.lock:
-            assert all(m.drive.current == 0.0 for m in h.modules)
+            assert all(m.drive.kind == "current" for m in h.modules)
 
 
 def test_module_error_halts_all_with_clear_message_until_reset_request():

@@ -217,29 +217,32 @@ def test_position_targets_clipped():
     assert (p.kind, p.values) == ("ramp", [1.0, -0.5])
 
 
-def test_watchdog_zero_velocity_zero_current_hold_position():
+def test_watchdog_zero_velocity_hold_position():
     b = SafetyBoundary(limits(), settings())
     assert not b.plan(0.099, cmd([1.0, 1.0]), 0.0, [0, 0], [0, 0]).watchdog
     p = b.plan(0.11, cmd([1.0, 1.0]), 0.0, [0, 0], [0, 0])
     assert p.watchdog and (p.kind, p.values) == ("velocity", [0.0, 0.0]) and "watchdog" in p.message
     p = b.plan(0.11, cmd([1.0, 1.0], mode=T), 0.0, [0, 0], [0, 0])
-    assert p.watchdog and (p.kind, p.values) == ("current", [0.0, 0.0])
+    assert p.watchdog and (p.kind, p.values, p.applied) == ("ramp", [0.0, 0.0], [0.0, 0.0])
     p = b.plan(0.11, cmd([0.5, 0.5], mode=POS), 0.0, [0.2, 0.1], [0, 0])
     assert p.watchdog and (p.kind, p.values) == ("ramp", [0.2, 0.1])
 
 
-def test_watchdog_zero_current_still_meets_the_limits():
-    """A controller that falls silent in torque mode: zero current, but a joint that falls
-    (gravity) towards a limit is braked, and inside the margin the wall pushes back. A CI run
-    saw the zero current of this watchdog let vertical2's joint 2 fall through its whole margin
-    to 0.01° past the soft limit, its test's publisher off the CPU for 400 ms."""
+def test_watchdog_in_torque_mode_holds_the_joints_where_it_found_them():
+    """A controller that falls silent in torque mode: the joints held (FRAMP) at the positions of
+    the watchdog's first cycle, no command applied. A CI run saw the watchdog's zero current let
+    vertical2's joint 2, dragged on by joint 1, go through its whole margin to 0.01° past the soft
+    limit, its test's publisher off the CPU for 400 ms."""
     b = SafetyBoundary(limits(margin=0.1), settings())
-    p = b.plan(0.11, cmd([-1.0, -1.0], mode=T), 0.0, [-0.72, -1.05], [-1.5, 0.0])
-    assert p.watchdog and "watchdog" in p.message
-    assert p.values == [4.0, pytest.approx(2.0)]            # brake; half way into the margin: half the wall
-    assert p.applied == [2.0, pytest.approx(1.0)]           # in the command's units (N·m, k_t 0.5)
-    p = b.plan(0.11, cmd([1.0, 1.0], mode=CUR), 0.0, [0.0, 0.5], [0.0, -1.0])
-    assert p.watchdog and p.values == [0.0, 0.0]            # away from the limits: nothing but zero
+    p = b.plan(0.11, cmd([-1.0, 1.0], mode=T), 0.0, [-0.72, 0.5], [-1.5, 0.0])
+    assert p.watchdog and "watchdog" in p.message and "holding" in p.message
+    assert (p.kind, p.values, p.applied) == ("ramp", [-0.72, 0.5], [0.0, 0.0])
+    p = b.plan(0.12, cmd([-1.0, 1.0], mode=T), 0.0, [-0.8, 0.6], [-1.5, 0.0])
+    assert (p.kind, p.values) == ("ramp", [-0.72, 0.5])      # where it found them, not where they are
+    p = b.plan(0.2, cmd([1.0, 1.0], mode=CUR), 0.15, [-0.8, 0.6], [0.0, 0.0])
+    assert not p.watchdog and p.kind == "current"           # the next valid command takes over again
+    p = b.plan(0.3, cmd([1.0, 1.0], mode=CUR), 0.15, [-1.2, 0.6], [0.0, 0.0])
+    assert p.watchdog and p.values == [-1.0, 0.6]           # a new hold, clipped into the limits
 
 
 def test_limits_from_config_apply_margin_and_scale():

@@ -4,8 +4,8 @@ outwards with a constant torque (plus gravity) until it reaches its limit and
 beyond the time it needs to stop; the bridge brakes it from extrapolated data
 (age + one cycle, + limit_reaction_s for a late next cycle) and holds it
 with its wall inside joint_limit_margin_deg, so no module ever reports BEYOND_SOFT and the bridge never faults.
-0.8 s in, the commands stop for 1 s: in the bridge's watchdog (zero current) joint 1, swinging,
-drags joint 2 on into the margin, where the brake and the wall still hold it."""
+0.8 s in, the commands stop for 1 s while joint 1 (no torque) swings: the bridge's watchdog holds
+both joints where it found them (a bare zero current let joint 1 drag joint 2 on past its limit)."""
 import math
 import sys
 import time
@@ -36,9 +36,9 @@ def test_torque_mode_stops_inside_the_margin_under_load(tmp_path, fault_row):
     margin = math.radians(process_config("bridge", "vertical2")["joint_limit_margin_deg"])
     push = -2.0          # N·m outwards on joint 2 (towards min_deg), 40 % of k_t·max_current, gravity on top
     # 1 s without commands, 0.8 s into the push, while joint 1 (no torque) swings and drags joint 2 on
-    # outwards: with the watchdog's bare zero current joint 2 crossed its soft limit in 3 of 3 runs
-    # (0.01-0.03° past it, 2026-12-24; 2 of 3 at 0.6 s or 1.0 s), as a CI run's publisher did when it
-    # was off the CPU for 400 ms 1.0 s into the push
+    # outwards: with a watchdog that sent a bare zero current joint 2 crossed its soft limit in 3 of 3
+    # runs (0.01-0.03° past it, 2026-12-24; 2 of 3 at 0.6 s or 1.0 s), as in a CI run whose
+    # publisher was off the CPU for 400 ms 1.0 s into the push
     silent_at, silence = 0.8, 1.0
     bus = Bus(keep=("ARM_STATUS",))
     # One core kept busy, ended by PID on exit; not a second one when a busy CI rehearsal already has it.
@@ -78,8 +78,8 @@ def test_torque_mode_stops_inside_the_margin_under_load(tmp_path, fault_row):
               f"vertical2 joint 2 pushed outwards at {-push} N·m (plus gravity) for 4 s, with {silence:g} s "
               f"without commands {silent_at:g} s in (the bridge's watchdog; joint 1 swinging), one core busy "
               f"({'a Python busy loop' if added else 'already'}: {busy_before:.1f} CPUs busy before)",
-              "the bridge brakes from extrapolated data and holds the joint inside its margin, "
-              "in its watchdog too: no BEYOND_SOFT, no FAULT",
+              "the bridge brakes from extrapolated data and holds the joint inside its margin; "
+              "its watchdog holds the joints where it found them: no BEYOND_SOFT, no FAULT",
               f"closest {math.degrees(inside):.2f}° to the soft limit (margin "
               f"{math.degrees(margin):.0f}°); BEYOND_SOFT in {beyond} statuses; FAULT in {faults}; "
               f"WATCHDOG in {watchdog}", ok)
