@@ -30,7 +30,8 @@ def verify(run_dir: Path) -> dict:
     words = line.replace(",", "").split()
     nums = [int(w) for w in words if w.isdigit()]
     return {"violations": nums[0] if nums else -1, "timing": nums[2] if len(nums) > 2 else -1,
-            "strict_pass": "RESULT: PASS" in out}
+            "strict_pass": "RESULT: PASS" in out,
+            "violation_findings": [x.strip()[:200] for x in out.splitlines() if x.strip().startswith("VIOLATION")]}
 
 
 def main() -> int:

@@ -120,7 +120,9 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
             Figure("ibvs_global_ns", "ibvs-global step (model LJ, pseudo-inverse)", "ns"),
             Figure("ibvs_local_ns", "ibvs-local step (fixed pseudo-inverse)", "ns"),
             # issue 14: >= 5x must, >= 10x aim
-            Figure("ratio_ibvs_global_over_ksom", "ibvs-global / ksom as configured, same run", x, (">=", 5))]),
+            Figure("ratio_ibvs_global_over_ksom", "ibvs-global / ksom as configured, same run", x, (">=", 5),
+                   "the step's k-nearest scan, kernel and blend (~30 / 28 / 33 % by perf); an AVX2 build "
+                   "reached 6.2× but was not adopted (controller_cpp/bench/RESULTS.md, 2026-12-24)")]),
         Bench("ksom_train, 500,000 patterns, 7×7×7, one core",
               ["taskset", "-c", "0", str(BUILD / "controller_cpp" / "ksom_train"), "--out", str(scratch / "m.ksom"),
                "--quiet"],
@@ -137,7 +139,8 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
                    "a bridge FAULT or a module's own limit halting the arm"),
             Figure("timing_valid", "runs whose scored window is valid (no simulator lag, camera ≥ 90 %)", "of 10",
                    (">=", 10), "the physics loop or the renderer preempted"),
-            Figure("verify_violations", "verify_can.py violations, all runs", "", ("<=", 0)),
+            Figure("verify_violations", "verify_can.py violations, all runs", "", ("<=", 0),
+                   "not broken down here: bench_vertical2_runs.py prints each run's violation findings"),
             Figure("verify_strict_pass", "runs passing verify_can.py --strict-timing", "of 10", (">=", 10),
                    "acks later than the 0.9 ms window of a 1 kHz cycle (≈ 0.5 ms of it is wire time "
                    "on the 1 Mbit/s bus model; the rest is two Python processes' scheduling)")]),
@@ -215,7 +218,7 @@ def report(results: list[Bench], repeats: int, started: datetime, took: float, l
             verdict = "" if met is None else "met" if met else "**missed**"
             out.append(f"| {f.name} | {fmt(lo)} | {fmt(med)} | {fmt(hi)} | {f.unit} | {goal} | {verdict} |")
             if met is False:
-                misses.append(f"* {f.name}: {fmt(med)} {f.unit} against {goal} — limited by {f.limit or 'see above'}.")
+                misses.append(f"* {f.name}: {fmt(med)} {f.unit} against {goal} — limited by {f.limit or 'not yet known'}.")
         out.append("")
     out += ["## Missed goals and what limits them", ""] + (misses or ["none"]) + [""]
     return "\n".join(out)
