@@ -3,7 +3,9 @@ and counts sequence gaps (issue 7 item 4); compressed by default, plain with
 --raw, and back and forth with rig decompress / rig compress (issue 15).
 Inside the private namespace."""
 import json
+import os
 import signal
+import socket
 import subprocess
 import time
 
@@ -13,6 +15,7 @@ import zstandard
 import rig
 from rigcommon.config import REPO_ROOT, lcm_url
 from rigtools.logs.logfile import is_compressed
+from rigtools.logs.recv_buffer import socket_recv_buffers, udp_socket_memory
 from rigtools.messages import log_stats, read_log
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
@@ -68,6 +71,7 @@ def test_logger_keeps_every_message_of_a_fast_burst(tmp_path):
     assert meta["messages"]["TARGET"] == n and meta["lost"]["TARGET"] == 0
     assert meta["recv_buffer"]["ok"] and meta["recv_buffer"]["effective"] >= 2097152
     assert set(meta["config_hash"]) == {"powercube7", "vertical2"} and meta["git_revision"]
+    assert meta["kernel_drops"] == 0
     assert "sequence gaps: none" in err
 
 
@@ -82,6 +86,21 @@ def test_logger_reports_sequence_gaps_and_filters_channels(tmp_path):
     meta = json.loads((tmp_path / "gaps.lcmlog.json").read_text())
     assert meta["lost"] == {"TARGET": 5} and "OTHER" not in meta["messages"]
     assert "'TARGET': 5" in err
+    # the gap was made by the publisher, so the kernel dropped nothing at the logger
+    assert meta["kernel_drops"] == 0 and "none dropped by the kernel" in err
+
+
+def test_socket_memory_counts_datagrams_the_kernel_dropped():
+    receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    receiver.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)   # the kernel's minimum: a few datagrams
+    receiver.bind(("127.0.0.1", 0))
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    with receiver, sender:
+        for _ in range(200):                  # never read: all but the first few are dropped
+            sender.sendto(b"x" * 512, receiver.getsockname())
+        mine = [s for s in udp_socket_memory(os.getpid()) if s.get("rb", 0) <= 8192]
+        assert mine and sum(s["d"] for s in mine) > 150
+        assert socket_recv_buffers(os.getpid())
 
 
 def test_log_is_readable_by_lcm_logplayer(tmp_path):

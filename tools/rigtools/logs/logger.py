@@ -25,7 +25,7 @@ from rigcommon.heartbeat import Heartbeat
 from rigcommon.netns import require_isolated
 from rigcommon.parent_death import die_with_parent
 
-from .recv_buffer import requested_recv_buf, socket_recv_buffers
+from .recv_buffer import requested_recv_buf, socket_recv_buffers, udp_socket_memory
 from .logfile import DEFAULT_LEVEL, SUFFIX, sidecar
 from ..messages import log_stats
 
@@ -114,6 +114,7 @@ def run(args) -> int:
             time.sleep(0.05)
     finally:
         if logger.poll() is None:
+            meta["kernel_drops"] = socket_drops(logger.pid)
             logger.send_signal(signal.SIGINT)   # the logger drains its queue, flushes and exits
             try:
                 logger.wait(timeout=10)
@@ -129,9 +130,20 @@ def run(args) -> int:
     meta_path.write_text(json.dumps(meta, indent=1))
     total = sum(meta["messages"].values())
     gaps = {ch: n for ch, n in meta["lost"].items() if n}
+    drops = meta.get("kernel_drops")
+    where = "" if not gaps or drops is None else (
+        f" ({drops} datagrams dropped by the kernel at the logger's socket)" if drops else
+        " (none dropped by the kernel at the logger's socket: lost before it)")
     print(f"rig log: {total} messages in {out} ({out.stat().st_size / 1e6:.1f} MB); "
-          f"sequence gaps: {gaps or 'none'}", file=sys.stderr)
+          f"sequence gaps: {gaps or 'none'}{where}", file=sys.stderr)
     return 0
+
+
+def socket_drops(pid: int) -> int | None:
+    """Datagrams the kernel dropped at the logger's sockets (a full receive
+    buffer): tells a gap lost at the logger from one lost before it."""
+    sockets = udp_socket_memory(pid)
+    return sum(s.get("d", 0) for s in sockets) if sockets else None
 
 
 def check_recv_buffer(pid: int, url: str) -> dict:
