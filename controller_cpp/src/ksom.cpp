@@ -39,10 +39,11 @@ void axis_kernel(double sigma, int n, std::vector<double>& out) {
 
 // sum[k] = Σ_i h_i · rows[i][k] for k < Len, node after node (as Eigen's += sums them: the same result).
 template <int Len>
-void accumulate(double* sum, const double* const* rows, const double* h, int count) {
-  using Block = Eigen::Array<double, Len, 1>;
+void accumulate(float* sum, const float* const* rows, const float* h, int count) {
+  using Block = Eigen::Array<float, Len, 1>;
   Eigen::Map<Block, Eigen::Aligned16> acc(sum);
-  for (int i = 0; i < count; ++i) acc += h[i] * Eigen::Map<const Block, Eigen::Aligned16>(rows[i]);
+  acc = h[0] * Eigen::Map<const Block, Eigen::Aligned16>(rows[0]);   // count >= 1: no zeroing pass
+  for (int i = 1; i < count; ++i) acc += h[i] * Eigen::Map<const Block, Eigen::Aligned16>(rows[i]);
 }
 
 }  // namespace
@@ -168,7 +169,7 @@ KsomServoMap::KsomServoMap(const KsomModel& model, double servo_sigma, int null_
                                 std::to_string(model.refined_servo_sigma) + ", the controller is set to " +
                                 std::to_string(servo_sigma));
   blended_.resize(n);
-  servo_blocks_.assign(static_cast<size_t>(n) * kServoStride, 0.0);
+  servo_blocks_.assign(static_cast<size_t>(n) * kServoStride, 0.0f);
   coarse_.resize(n);
   null_.resize(n);
   offset_.resize(n);
@@ -225,10 +226,10 @@ void KsomServoMap::derive(int idx) {
 }
 
 void KsomServoMap::pack(int idx) {
-  double* block = servo_blocks_.data() + static_cast<size_t>(idx) * kServoStride;
-  Eigen::Map<Mat64>{block} = blended_[idx];
-  Eigen::Map<Eigen::Matrix<double, 4, 6>>{block + kBlockA} = pinv_[idx];
-  Eigen::Map<Vec6>{block + 2 * kBlockA} = offset_[idx];
+  float* block = servo_blocks_.data() + static_cast<size_t>(idx) * kServoStride;
+  Eigen::Map<Eigen::Matrix<float, 6, 4>>{block} = blended_[idx].cast<float>();
+  Eigen::Map<Eigen::Matrix<float, 4, 6>>{block + kBlockA} = pinv_[idx].cast<float>();
+  Eigen::Map<Eigen::Matrix<float, 6, 1>>{block + 2 * kBlockA} = offset_[idx].cast<float>();
 }
 
 KsomModel KsomServoMap::refined_model() const {
@@ -320,14 +321,17 @@ double KsomServoMap::kernel(const Vec4& u, int start, const KsomServoOptions& o,
   const double rho = o.rho * spacing_;
   const double c = -1 / (2 * rho * rho);
   const int used = std::min(found, k);
-  // The kernel of the k nodes and the (k+1)-th (its zero) at once: Eigen's vectorised exp, no heap.
-  Eigen::Array<double, Eigen::Dynamic, 1, 0, kMaxNearest, 1> weights(static_cast<Eigen::Index>(found));
-  for (int i = 0; i < found; ++i) weights[i] = c * d2[i];
+  // The kernel of the k nodes and the (k+1)-th (its zero) at once, relative to the winner's (the
+  // blend is normalised, so the common factor cancels; the winner's weight is 1, so no underflow
+  // near the map): Eigen's vectorised float exp, no heap. Single precision (relative 1e-7) halves
+  // the exp's cost against double's, whose Padé form divides (issue 14's step-cost goal).
+  Eigen::Array<float, Eigen::Dynamic, 1, 0, kMaxNearest, 1> weights(static_cast<Eigen::Index>(found));
+  for (int i = 0; i < found; ++i) weights[i] = static_cast<float>(c * (d2[i] - d2[0]));
   weights = weights.exp();
   const double base = found > used ? weights[used] : 0.0;
   double s = 0;
   for (int i = 0; i < used; ++i) {
-    const double h = weights[i] - base;
+    const double h = double(weights[i]) - base;
     if (h <= 0) continue;
     kernel_nodes_[kernel_count_] = node[i];
     kernel_h_[kernel_count_++] = h;
@@ -340,30 +344,42 @@ double KsomServoMap::kernel(const Vec4& u, int start, const KsomServoOptions& o,
   return s;
 }
 
+void KsomServoMap::sum_blocks(int length, float* sum) const {
+  // Σ h_γ [Ā_γ | Ḡ_γ | offset_γ] in single precision (relative 1e-7, far below the map's own
+  // error; an SSE register holds four floats against two doubles), node after node.
+  std::array<const float*, 64> rows;
+  std::array<float, 64> h;
+  for (int i = 0; i < kernel_count_; ++i) {
+    rows[i] = servo_blocks_.data() + static_cast<size_t>(kernel_nodes_[i]) * kServoStride;
+    h[i] = static_cast<float>(kernel_h_[i]);
+  }
+  if (length == kBlockA)
+    accumulate<kBlockA>(sum, rows.data(), h.data(), kernel_count_);
+  else
+    accumulate<kBlockNull>(sum, rows.data(), h.data(), kernel_count_);
+}
+
+Vec6 KsomServoMap::blended_theta_map(const float* sum, const Mat64& a, double inv, const Vec4& u) const {
+  const Vec6 offset = Eigen::Map<const Eigen::Matrix<float, 6, 1>>(sum + 2 * kBlockA).cast<double>();
+  if (!refined_) return inv * offset + a * u;
+  Mat64 coarse = Mat64::Zero();
+  for (int i = 0; i < kernel_count_; ++i) coarse.noalias() += kernel_h_[i] * coarse_[kernel_nodes_[i]];
+  return inv * offset + Mat64(inv * coarse) * u;
+}
+
 void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, KsomBlend& out,
                          bool with_null) const {
   const bool need_null = with_null || o.null_gain > 0 || o.delay_compensation;
   const double s = kernel(u, start, o, out.winner);
   if (s <= 0) return winner_only(u, out);
-  // Σ h_γ [Ā_γ | Ḡ_γ | offset_γ], node after node as Eigen's += sums them (the same result).
-  alignas(32) std::array<double, kBlockNull> sum{};
-  std::array<const double*, 64> rows;
-  for (int i = 0; i < kernel_count_; ++i)
-    rows[i] = servo_blocks_.data() + static_cast<size_t>(kernel_nodes_[i]) * kServoStride;
-  if (need_null)
-    accumulate<kBlockNull>(sum.data(), rows.data(), kernel_h_.data(), kernel_count_);
-  else
-    accumulate<kBlockA>(sum.data(), rows.data(), kernel_h_.data(), kernel_count_);
-  Mat64 coarse = Mat64::Zero();
-  if (need_null && refined_)
-    for (int i = 0; i < kernel_count_; ++i) coarse.noalias() += kernel_h_[i] * coarse_[kernel_nodes_[i]];
+  alignas(32) std::array<float, kBlockNull> sum;
+  sum_blocks(need_null ? kBlockNull : kBlockA, sum.data());
   out.nodes = kernel_count_;
   const double inv = 1 / s;
-  out.A = Eigen::Map<const Mat64>(sum.data()) * inv;
+  out.A = Eigen::Map<const Eigen::Matrix<float, 6, 4>>(sum.data()).cast<double>() * inv;
   if (need_null) {
-    out.G = Eigen::Map<const Eigen::Matrix<double, 4, 6>>(sum.data() + kBlockA) * inv;
-    const Eigen::Map<const Vec6> offset(sum.data() + 2 * kBlockA);
-    out.theta_map.noalias() = inv * offset + (refined_ ? Mat64(inv * coarse) : out.A) * u;
+    out.G = Eigen::Map<const Eigen::Matrix<float, 4, 6>>(sum.data() + kBlockA).cast<double>() * inv;
+    out.theta_map = blended_theta_map(sum.data(), out.A, inv, u);
     // N = I − Ā Ḡ: at a node exactly the node's projector (Ā_γ G_γ = I − N_γ);
     // formed only for diagnostics — the law applies it to a vector (null_step).
     if (with_null) out.N = Mat66::Identity() - out.A * out.G;
@@ -373,13 +389,11 @@ void KsomServoMap::blend(const Vec4& u, int start, const KsomServoOptions& o, Ks
 Vec6 KsomServoMap::coarse_move(const Vec4& u, int start, const KsomServoOptions& o, int& winner) const {
   const double s = kernel(u, start, o, winner);
   if (s <= 0) return offset_[winner] + coarse_[winner] * u;
-  Vec6 offset = Vec6::Zero();
-  Mat64 a = Mat64::Zero();
-  for (int i = 0; i < kernel_count_; ++i) {
-    offset.noalias() += kernel_h_[i] * offset_[kernel_nodes_[i]];
-    a.noalias() += kernel_h_[i] * coarse_[kernel_nodes_[i]];
-  }
-  return (offset + a * u) / s;
+  alignas(32) std::array<float, kBlockNull> sum;
+  sum_blocks(kBlockNull, sum.data());
+  const double inv = 1 / s;
+  return blended_theta_map(sum.data(), Eigen::Map<const Eigen::Matrix<float, 6, 4>>(sum.data()).cast<double>() * inv,
+                           inv, u);
 }
 
 namespace {

@@ -266,6 +266,9 @@ class KsomServoMap {
   void derive(int node);
   // The blend's nodes and kernel weights h at u (winner alone: h = 1); returns Σh (0: use the winner).
   double kernel(const Vec4& u, int start, const KsomServoOptions& options, int& winner) const;
+  // The last kernel's Σ h [Ā | Ḡ | offset] (the first `length` floats of the blocks), and θ_map from it.
+  void sum_blocks(int length, float* sum) const;
+  Vec6 blended_theta_map(const float* sum, const Mat64& a, double inv, const Vec4& u) const;
   const KsomModel& model_;
   double servo_sigma_;
   int null_rank_;
@@ -279,10 +282,11 @@ class KsomServoMap {
   std::vector<Vec6> offset_;
   std::vector<Eigen::Matrix<double, 4, 6>> pinv_;
   // Per node [Ā_γ | Ḡ_γ | offset_γ] (column-major) in one block of one array, as the blend reads
-  // them: read from the three vectors above, search, kernel and blend took 302 ns, now 279 ns
-  // (controller_bench, 2026-12-24).
+  // them: read from the three vectors above, search, kernel and blend took 302 ns, then 279 ns
+  // (controller_bench, 2026-12-24); in single precision the configured step went 272 -> 218 ns
+  // (with the kernel's float exp, 2026-12-25).
   static constexpr int kBlockA = 24, kBlockNull = 54, kServoStride = 56;   // Ā; Ā, Ḡ, offset; aligned
-  std::vector<double, Eigen::aligned_allocator<double>> servo_blocks_;
+  std::vector<float, Eigen::aligned_allocator<float>> servo_blocks_;
   void pack(int node);
   std::vector<std::vector<int>> lattice_neighbours_;
   // For each node: all nodes sorted by centre distance, each with that distance and its
