@@ -108,6 +108,12 @@ powercube7:
       min_dv_px: 1.0e-3          # no A update when |Δv| is below this
       clamp_nodes: false         # true: keep θ_γ inside the joint limits (fewer collapses, worse tracking)
       max_correction_rad: 0      # > 0: trust bound on the linear correction in the θ_γ update
+      # After the paper's 500k patterns: A_γ of every node from exploratory moves of each joint in
+      # turn at θ_γ (±2 mrad, the features observed), its rank-3 pseudo-inverse (ksom_train
+      # --no-polish: the paper's map alone, as the paper-literal column uses). Kinematic study,
+      # configured law, seeds 1-5 (2026-12-25): min-norm line median / worst 0.76 / 8.46 mm ->
+      # 0.15 / 1.23 mm, weighted 0.39 / 1.02 -> 0.14 / 0.18 mm.
+      polish: true
       snapshot_every: 200        # patterns between Fig. 3 eigenvalue snapshots (--snapshots)
   ibvs:
     weights: [1, 1, 1, 1, 1, 1]  # W for the weighted pseudo-inverse

@@ -14,10 +14,12 @@
 // error (norm over the four stereo coordinates, no noise) over the last 1 s of
 // 30 s; joint-3 travel over the task.
 //
-// usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--laws TEXT] [--sweep] [--approach-speed V]
+// usage: ksom_experiment [--seeds N] [--patterns N] [--polish on|off] [--kp K] [--laws TEXT] [--sweep] [--approach-speed V]
 //                        [--diagnose DIR] [--quiet] [--verbose]
 //        ksom_experiment --print-tasks   the random tasks as a task file for `rig run --tasks` (JSON), nothing else
 //   --laws TEXT   only the laws whose name contains TEXT (and the model reference)
+//   --polish on|off  A_γ of every node from exploratory joint moves after training
+//                 (polish_model; default: the config's ksom.training.polish)
 //   --verbose     one line per law, map, seed and task on stderr (with the approach's final error)
 //   --sweep       also the ablations of the continuous map and the null-space pull
 //   --diagnose D  write the diagnosis curves of the paper's line and ellipse
@@ -222,7 +224,7 @@ std::string fmt(double v, bool px) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir, laws_opt, approach_opt;
+  std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir, laws_opt, approach_opt, polish_opt;
   bool sweep = false, quiet = false, verbose = false, print_tasks = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -233,11 +235,16 @@ int main(int argc, char** argv) {
     else if (!take_option(argc, argv, i, "--seeds", &seeds_opt) && !take_option(argc, argv, i, "--patterns", &patterns_opt) &&
              !take_option(argc, argv, i, "--kp", &kp_opt) && !take_option(argc, argv, i, "--diagnose", &diagnose_dir) &&
              !take_option(argc, argv, i, "--laws", &laws_opt) &&
-             !take_option(argc, argv, i, "--approach-speed", &approach_opt)) {
-      std::fprintf(stderr, "usage: ksom_experiment [--seeds N] [--patterns N] [--kp K] [--laws TEXT] [--sweep] "
-                           "[--approach-speed V] [--diagnose DIR] [--quiet] [--verbose]\n");
+             !take_option(argc, argv, i, "--approach-speed", &approach_opt) &&
+             !take_option(argc, argv, i, "--polish", &polish_opt)) {
+      std::fprintf(stderr, "usage: ksom_experiment [--seeds N] [--patterns N] [--polish on|off] [--kp K] [--laws TEXT] "
+                           "[--sweep] [--approach-speed V] [--diagnose DIR] [--quiet] [--verbose]\n");
       return 2;
     }
+  }
+  if (!polish_opt.empty() && polish_opt != "on" && polish_opt != "off") {
+    std::fprintf(stderr, "ksom_experiment: --polish takes on or off, not '%s'\n", polish_opt.c_str());
+    return 2;
   }
   const rig::Rig rig = rig::load_rig("powercube7");
   const ArmSettings settings = load_arm_settings(rig, rig::process_config("controller", "powercube7"));
@@ -337,6 +344,7 @@ int main(int argc, char** argv) {
       t.weights[2] = w3;
       t.seed = seed;
       if (!patterns_opt.empty()) t.patterns = parse_integer(patterns_opt, "--patterns");
+      if (!polish_opt.empty()) t.polish = polish_opt == "on";
       const auto t0 = std::chrono::steady_clock::now();
       maps.push_back({w3, seed, train_ksom(fwd, rig.workspace, t)});
       if (!quiet)
@@ -384,6 +392,9 @@ int main(int argc, char** argv) {
               "%.2f px noise\n", seeds, static_cast<long long>(maps[0].model.size() ? (patterns_opt.empty() ? settings.training.patterns : parse_integer(patterns_opt, "--patterns")) : 0),
               kp, kDelay * 1000, kNoise);
   std::printf("configured ksom law: %s\n", describe(configured).c_str());
+  const bool polished = polish_opt.empty() ? settings.training.polish : polish_opt == "on";
+  std::printf("maps: %s\n", polished ? "A_gamma of every node from exploratory moves after training (polish)"
+                                      : "the paper's training alone (no polish)");
   if (approach_speed > 0)
     std::printf("approach: the target moves from the home tip to each start at %.3f m/s, then holds it for %.0f s\n",
                 approach_speed, kApproach);

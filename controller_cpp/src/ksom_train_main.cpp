@@ -34,6 +34,8 @@ config/controller.yaml (<rig>.ksom); the options override them.
                        config/rigs format) instead of the configured model
   --snapshots FILE     CSV of the eigenvalues at the centre node (Fig. 3) every
                        `snapshot_every` patterns
+  --no-polish          the paper's map alone: no exploratory A_γ after the run
+                       (default: <rig>.ksom.training.polish)
   --quiet              no progress bar
   --help               this text
 )";
@@ -51,7 +53,8 @@ std::string settings_text(const TrainingSettings& t, double servo_sigma) {
     << sc.epsilon_prime.initial << ", " << sc.epsilon_prime.final << "]\nsigma: [" << sc.sigma.initial << ", "
     << sc.sigma.final << "]\nsigma_prime: [" << sc.sigma_prime.initial << ", " << sc.sigma_prime.final
     << "]\nh_cutoff: " << sc.h_cutoff << "\nmin_dv_px: " << sc.min_dv_px << "\nclamp_nodes: "
-    << (sc.clamp_nodes ? "true" : "false") << "\nmax_correction_rad: " << sc.max_correction_rad << "\nservo_sigma: " << servo_sigma << "\n";
+    << (sc.clamp_nodes ? "true" : "false") << "\nmax_correction_rad: " << sc.max_correction_rad
+    << "\npolish: " << (t.polish ? "true" : "false") << "\nservo_sigma: " << servo_sigma << "\n";
   return s.str();
 }
 
@@ -84,7 +87,7 @@ class ProgressBar {
 
 int run(int argc, char** argv) {
   std::string rig_name = "powercube7", out, cameras_file, snapshots_file, v;
-  bool quiet = false;
+  bool quiet = false, no_polish = false;
   std::string patterns_opt, seed_opt, lattice_opt, weights_opt;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -93,6 +96,8 @@ int run(int argc, char** argv) {
       return 0;
     } else if (a == "--quiet") {
       quiet = true;
+    } else if (a == "--no-polish") {
+      no_polish = true;
     } else if (take_option(argc, argv, i, "--rig", &rig_name) || take_option(argc, argv, i, "--out", &out) ||
                take_option(argc, argv, i, "--cameras", &cameras_file) ||
                take_option(argc, argv, i, "--snapshots", &snapshots_file) ||
@@ -122,6 +127,7 @@ int run(int argc, char** argv) {
     if ((t.weights.array() <= 0).any()) throw UsageError("--weights must be > 0");
   }
   if (t.patterns < 1) throw UsageError("--patterns must be >= 1");
+  if (no_polish) t.polish = false;
   if (out.empty()) throw UsageError("--out FILE is required (where to write the model)");
 
   ModelMetadata meta;
@@ -171,10 +177,11 @@ int run(int argc, char** argv) {
   save_model(out, model, meta);
   std::fprintf(stderr,
                "ksom_train: %lld patterns on %dx%dx%d (W = diag(%g,%g,%g,%g,%g,%g)) in %.2f s, %.0f patterns/s; "
-               "%.1f%% of random joint vectors kept; mean |u_t - v1| over the last 1%%: %.3f px\nwrote %s\n",
+               "%.1f%% of random joint vectors kept; mean |u_t - v1| over the last 1%%: %.3f px; %s\nwrote %s\n",
                static_cast<long long>(t.patterns), t.lattice.nx, t.lattice.ny, t.lattice.nz, t.weights[0], t.weights[1],
                t.weights[2], t.weights[3], t.weights[4], t.weights[5], seconds, t.patterns / seconds,
-               100.0 * stats.patterns / std::max<std::int64_t>(1, stats.tried), stats.mean_error_last_px, out.c_str());
+               100.0 * stats.patterns / std::max<std::int64_t>(1, stats.tried), stats.mean_error_last_px,
+               t.polish ? "A_gamma from exploratory moves (polish)" : "the paper's map (no polish)", out.c_str());
   return 0;
 }
 

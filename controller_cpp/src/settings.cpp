@@ -200,6 +200,7 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   tr.schedule.min_dv_px = get<double>(t, "min_dv_px", wt);
   tr.schedule.clamp_nodes = get<bool>(t, "clamp_nodes", wt);
   tr.schedule.max_correction_rad = get<double>(t, "max_correction_rad", wt);
+  tr.polish = get<bool>(t, "polish", wt);
   a.snapshot_every = get<int>(t, "snapshot_every", wt);
 
   const std::string wi = w + ".ibvs";

@@ -1,6 +1,35 @@
 #include "controller/training.hpp"
 
+#include <stdexcept>
+
 namespace ctrl {
+
+PolishStats polish_model(KsomModel& model, const ForwardMap& forward, double step_rad) {
+  if (!(step_rad > 0)) throw std::invalid_argument("polish: step_rad must be > 0");
+  const Vec6 w_inv_sqrt = model.w_inv_sqrt();
+  PolishStats stats;
+  for (int idx = 0; idx < model.size(); ++idx) {
+    ++stats.nodes;
+    const Vec6& theta = model.theta[idx];
+    Eigen::Matrix<double, 4, 6> m;
+    for (int j = 0; j < 6; ++j) {
+      Vec6 d = Vec6::Zero();
+      d[j] = step_rad * w_inv_sqrt[j];
+      m.col(j) = (forward(theta + d) - forward(theta - d)) / (2 * step_rad);
+    }
+    if (!m.allFinite()) {
+      ++stats.skipped;
+      continue;
+    }
+    // LJ has rank 3 (one point seen twice): the pseudo-inverse of the three largest singular values.
+    const Eigen::JacobiSVD<Eigen::Matrix<double, 4, 6>> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Mat64 a = Mat64::Zero();
+    for (int k = 0; k < 3; ++k)
+      a += svd.matrixV().col(k) * (svd.matrixU().col(k).transpose() / svd.singularValues()[k]);
+    model.A[idx] = a;
+  }
+  return stats;
+}
 
 KsomModel train_ksom(const StereoForwardMap& forward, const rig::Workspace& workspace,
                      const TrainingSettings& settings, TrainingStats* stats,
@@ -31,6 +60,7 @@ KsomModel train_ksom(const StereoForwardMap& forward, const rig::Workspace& work
     if (t >= tail_start) tail_sum += r.error_px;
     if (progress && report_every > 0 && ((t + 1) % report_every == 0 || t + 1 == n)) progress(t + 1, n, model);
   }
+  if (settings.polish) polish_model(model, forward);
   if (stats) {
     stats->patterns = n;
     stats->tried = targets.tried();

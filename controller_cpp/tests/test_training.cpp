@@ -79,6 +79,46 @@ TEST(KsomTraining, SmallLatticeLearnsThePseudoInverseAtInteriorNodes) {
   EXPECT_GE(good, 23) << good << " of " << nodes << " interior nodes have eigenvalues within 0.2 of 1";
 }
 
+TEST(KsomTraining, PolishGivesEveryNodeTheWMetricPseudoInverseAtItsJoints) {
+  // A short run leaves poor nodes; the exploration must give every node the rank-3 W-metric
+  // pseudo-inverse of the image Jacobian at its joints, and leave θ_γ and w_γ as trained.
+  // The model's LJ is used here to check, never by polish_model.
+  Rig7 r;
+  TrainingSettings s = r.settings.training;
+  s.lattice = {3, 3, 3};
+  s.patterns = 3000;
+  s.weights[2] = 100;
+  s.polish = false;
+  const KsomModel trained = train_ksom(r.forward, r.rig.workspace, s);
+  KsomModel m = trained;
+  const PolishStats stats = polish_model(m, r.forward);
+  EXPECT_EQ(stats.nodes, 27);
+  EXPECT_EQ(stats.skipped, 0);
+  const Vec6 w_inv_sqrt = m.w_inv_sqrt();
+  double worst_before = 0, worst_after = 0;
+  for (int idx = 0; idx < m.size(); ++idx) {
+    EXPECT_EQ(m.theta[idx], trained.theta[idx]);
+    EXPECT_EQ(m.w[idx], trained.w[idx]);
+    const Eigen::Matrix<double, 4, 6> scaled = r.forward.image_jacobian(m.theta[idx]) * w_inv_sqrt.asDiagonal();
+    const Eigen::JacobiSVD<Eigen::Matrix<double, 4, 6>> svd(scaled, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Mat64 exact = Mat64::Zero();
+    for (int k = 0; k < 3; ++k)
+      exact += svd.matrixV().col(k) * (svd.matrixU().col(k).transpose() / svd.singularValues()[k]);
+    worst_before = std::max(worst_before, (trained.A[idx] - exact).norm() / exact.norm());
+    worst_after = std::max(worst_after, (m.A[idx] - exact).norm() / exact.norm());
+  }
+  std::printf("worst relative error of A_gamma: %.3g trained (3000 patterns), %.3g polished\n", worst_before,
+              worst_after);
+  EXPECT_GT(worst_before, 0.1) << "3000 patterns should leave the map poor";
+  // central differences at 2 mrad, O(step²): measured 1.2e-6; the bound leaves 100× for other rigs
+  EXPECT_LT(worst_after, 1e-4);
+  // train_ksom applies it when asked
+  s.polish = true;
+  const KsomModel polished = train_ksom(r.forward, r.rig.workspace, s);
+  for (int idx = 0; idx < m.size(); ++idx) EXPECT_EQ(polished.A[idx], m.A[idx]);
+  EXPECT_THROW(polish_model(m, r.forward, 0.0), std::invalid_argument);
+}
+
 class DefaultModels : public ::testing::Test {
  protected:
   KsomModel train(double w3) {

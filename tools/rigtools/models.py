@@ -30,26 +30,34 @@ def analyze(model: Path, rig_name: str, folder: Path) -> None:
         (folder / "ksom_training_eigenvalues.csv").write_bytes(snapshots_of(model).read_bytes())
 
 
-def model_key(rig_name: str, weighting: str = "min-norm") -> str:
-    data = rig_file(rig_name).read_bytes() + (config_dir() / "controller.yaml").read_bytes() + weighting.encode()
+def variant_name(weighting: str, paper: bool) -> str:
+    """min-norm, weighted; with `-paper` for the paper's training alone (ksom_train --no-polish)."""
+    return weighting + ("-paper" if paper else "")
+
+
+def model_key(rig_name: str, weighting: str = "min-norm", paper: bool = False) -> str:
+    data = (rig_file(rig_name).read_bytes() + (config_dir() / "controller.yaml").read_bytes()
+            + variant_name(weighting, paper).encode())
     return f"{fnv1a64(data):016x}"
 
 
-def model_path(rig_name: str, weighting: str = "min-norm") -> Path:
+def model_path(rig_name: str, weighting: str = "min-norm", paper: bool = False) -> Path:
     """Where the model matching the current config is cached."""
-    return MODELS / f"ksom-{rig_name}-{weighting}-{model_key(rig_name, weighting)}.ksom"
+    name = variant_name(weighting, paper)
+    return MODELS / f"ksom-{rig_name}-{name}-{model_key(rig_name, weighting, paper)}.ksom"
 
 
-def ensure_model(rig_name: str, say=print, weighting: str = "min-norm") -> Path:
-    """Path of a model matching the current config, training it if needed."""
+def ensure_model(rig_name: str, say=print, weighting: str = "min-norm", paper: bool = False) -> Path:
+    """Path of a model matching the current config, training it if needed. paper: the
+    paper's training alone (the map the paper-literal law is judged with)."""
     MODELS.mkdir(parents=True, exist_ok=True)
-    path = model_path(rig_name, weighting)
+    path = model_path(rig_name, weighting, paper)
     if path.exists():
         return path
-    say(f"training a {weighting} KSOM for {rig_name} (cached as {path.name})")
+    say(f"training a {variant_name(weighting, paper)} KSOM for {rig_name} (cached as {path.name})")
     tmp = path.with_suffix(".part")
     cmd = [str(KSOM_TRAIN), "--rig", rig_name, "--out", str(tmp), "--snapshots", str(snapshots_of(path)),
-           *WEIGHTINGS[weighting]]
+           *WEIGHTINGS[weighting], *(["--no-polish"] if paper else [])]
     result = subprocess.run(cmd, stdout=sys.stdout, stderr=sys.stderr)
     if result.returncode != 0:
         raise RuntimeError(f"ksom_train failed ({result.returncode}): {' '.join(cmd)}")

@@ -64,7 +64,8 @@ def add_arguments(parser, scenario: bool = True) -> None:
                     help="7-DOF: do not (the paper's P law)")
     parser.add_argument("--ksom-paper", action="store_true",
                         help="ksom: the paper-literal law (winner's ΣhA, P law at kp, no feed-forward "
-                             "unless --feed-forward), whatever ksom.servo says")
+                             "unless --feed-forward), whatever ksom.servo says; without --model, with the "
+                             "paper's map (trained without ksom.training.polish)")
     parser.add_argument("--learn", metavar="FILE",
                         help="ksom: refine the map on-line while servoing and write the refined model to FILE "
                              "(a new file; `--model FILE` servos with it later)")
@@ -297,10 +298,19 @@ def launch(args, with_scenario: bool) -> int:
         lock.release()
 
 
+def model_for_run(args, say=print) -> Path | None:
+    """--model, else for ksom the cached model of the config (trained if missing): the
+    paper's training alone for the paper-literal law (--ksom-paper)."""
+    if args.model:
+        return Path(args.model)
+    if args.law != "ksom":
+        return None
+    return ensure_model(args.rig, say, paper=bool(getattr(args, "ksom_paper", False)))
+
+
 def _launch_locked(args, with_scenario: bool, rig_cfg, lock: MachineLock) -> int:
     try:
-        model = ensure_model(args.rig, say) if args.law == "ksom" and not args.model else (
-            Path(args.model) if args.model else None)
+        model = model_for_run(args, say)
     except RuntimeError as exc:         # ksom_train refused the configuration (its reason is above)
         raise ConfigError(str(exc)) from None
     args.law_detail = prestart.check_controller(args, model)

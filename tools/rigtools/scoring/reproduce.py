@@ -81,12 +81,12 @@ def say(text: str) -> None:
     print(f"reproduce: {text}", flush=True)
 
 
-def train(weighting: str, reuse: bool) -> tuple[Path, float]:
-    path = models.model_path("powercube7", weighting)
+def train(weighting: str, reuse: bool, paper: bool = False) -> tuple[Path, float]:
+    path = models.model_path("powercube7", weighting, paper)
     if not reuse:
         path.unlink(missing_ok=True)
     t0 = time.monotonic()
-    path = models.ensure_model("powercube7", say, weighting)
+    path = models.ensure_model("powercube7", say, weighting, paper)
     return path, time.monotonic() - t0
 
 
@@ -157,10 +157,13 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     selected = [e for e in EXPERIMENTS if not args.only or e.label in args.only]
     trained = {}
-    for weighting in sorted({e.weighting for e in selected if e.weighting}):
-        path, seconds = train(weighting, args.reuse_models)
-        trained[weighting] = {"model": path, "seconds": seconds}
-        folder = out / f"ksom-analysis-{weighting}"
+    # the configured law's maps (polished when the config says so) and, for the paper-literal
+    # law, the paper's training alone
+    for weighting, paper in sorted({(e.weighting, e.ksom_paper) for e in selected if e.weighting}):
+        variant = models.variant_name(weighting, paper)
+        path, seconds = train(weighting, args.reuse_models, paper)
+        trained[variant] = {"model": path, "seconds": seconds}
+        folder = out / f"ksom-analysis-{variant}"
         folder.mkdir(exist_ok=True)
         models.analyze(path, "powercube7", folder)
         # Issue 14's diagnosis curves of this model (kinematic loop; the model only in the analysis).
@@ -168,10 +171,10 @@ def run(args) -> int:
                         "--eigenvalues", str(folder / "ksom_eigenvalues.csv"),
                         "--errors", str(folder / "ksom_centre_errors.csv"), "--diagnose", str(folder)],
                        check=True, stdout=subprocess.DEVNULL)
-        say(f"{weighting} KSOM: {path.name} ({seconds:.1f} s), ksom_analyze → {folder}")
+        say(f"{variant} KSOM: {path.name} ({seconds:.1f} s), ksom_analyze → {folder}")
     task_file = write_random_tasks(out) if any(e.random_tasks for e in selected) else None
-    entries = [run_experiment(e, trained[e.weighting]["model"] if e.weighting else None, out, runs,
-                              task_file=task_file)
+    entries = [run_experiment(e, trained[models.variant_name(e.weighting, e.ksom_paper)]["model"] if e.weighting
+                              else None, out, runs, task_file=task_file)
                for e in selected]
     kp = float(process_config("controller", "powercube7")["kp"])
     report = write_report(out, entries, trained, load_rig("powercube7"), kp, started, time.monotonic() - t0)

@@ -218,7 +218,11 @@ def joint3_figure(entries: dict, out: Path) -> list[tuple[str, Path]]:
                 if q.ndim == 2:
                     ax.plot(t, q[:, 2], label=w)
         ax.set(xlabel="t (s)", ylabel="θ3 (rad)", title=f"Fig. {fig_no}: joint 3 while tracking the {task}")
-        ax.legend()
+        if ax.lines:
+            ax.legend()
+        else:
+            ax.text(0.5, 0.5, f"no ksom run of the {task} in this report", ha="center", va="center",
+                    transform=ax.transAxes)
         figs.append((f"Fig. {fig_no}: joint 3, minimum norm vs weighted ({task})", save(fig, out, f"fig{fig_no}-joint3.png")))
     return figs
 
@@ -269,7 +273,8 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
     md += ["## Seed 1 (KSOM, PowerCube 7-DOF): paper vs rig", "",
            f"Columns: the law and the map's weighting. `ksom-*`: the configured ksom law, what `make run` uses "
            f"({law_of(entries, 'ksom-min-norm')}); `ksom-paper-*`: the paper-literal law (`--ksom-paper`: the winner's "
-           f"precomputed ΣhA, P law at Kp = {cfg_ctrl['kp']:g} s⁻¹, no feed-forward); `-ff` = with "
+           f"precomputed ΣhA, P law at Kp = {cfg_ctrl['kp']:g} s⁻¹, no feed-forward) with the paper's map (its "
+           "training alone, `ksom_train --no-polish`); `-ff` = with "
            "the target's image velocity fed forward.", ""]
     md += seed1_table(entries, cfg7, travel) + [""]
     random_rows = random_tasks_table(entries, out / RANDOM_TASKS)
@@ -289,7 +294,7 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
            for e in entry_list] + [""]
     figures = []
     for w in trained:
-        figures += ksom_figures(out / f"ksom-analysis-{w}")
+        figures += [(f"{title}, {w} map", path) for title, path in ksom_figures(out / f"ksom-analysis-{w}")]
     figures += joint3_figure(entries, out) + configuration_figure(entries, cfg7, out)
     md += ["## Figures", ""] + [f"### {title}\n\n![{title}]({path.relative_to(out)})\n" for title, path in figures]
     for e in entry_list:
