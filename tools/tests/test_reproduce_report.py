@@ -37,3 +37,30 @@ def test_random_tasks_table_judges_each_map_against_its_own_bounds(tmp_path):
 
 def test_no_random_runs_no_table(tmp_path):
     assert random_tasks_table({}, tmp_path / "random-tasks.json") == []
+
+
+def test_a_window_that_was_not_real_time_is_marked_and_not_judged(tmp_path):
+    from rigtools.scoring.reproduce import not_real_time
+    from rigtools.scoring.reproduce_report import cell, goals_table, invalid_windows
+    late = {"valid": False, "invalid_reasons": ["the host took a vCPU 154x (up to 110 ms)"]}
+    entries = {
+        "ksom-min-norm": {**entry("ksom-min-norm", {"line": {"rms_error_mm": 0.25},
+                                                    "ellipse": {"rms_error_mm": 0.97, "timing": late}}),
+                          "rig": "powercube7"},
+        "ksom-paper-min-norm": {**entry("ksom-paper-min-norm", {"ellipse": {"rms_error_mm": 7.2}}),
+                                "rig": "powercube7"},
+    }
+    assert cell(entries["ksom-min-norm"], "ellipse", "rms_error_mm") == "0.970 ‡"
+    assert cell(entries["ksom-min-norm"], "line", "rms_error_mm") == "0.250"
+    rows = goals_table(entries, {}, {"positioning": "", "tracking": "why"})
+    ellipse = next(r for r in rows if r.startswith("| ellipse r.m.s. ≤ 0.68 mm"))
+    assert "not judged: a window not real-time ‡" in ellipse and "missed" not in ellipse, ellipse
+    line = next(r for r in rows if r.startswith("| line r.m.s. ≤ 0.7 mm"))
+    assert "0.250 (ksom-min-norm)" in line and "met" in line
+    note = invalid_windows(entries)
+    assert note and "ksom-min-norm / ellipse: the host took a vCPU 154x (up to 110 ms)" in note[0]
+    results = tmp_path / "results.json"
+    results.write_text(json.dumps([{"task": "line", "timing": {"valid": True, "invalid_reasons": []}},
+                                   {"task": "ellipse", "timing": late}]))
+    assert not_real_time(results) == ["ellipse: the host took a vCPU 154x (up to 110 ms)"]
+    assert not_real_time(tmp_path / "missing.json") == []

@@ -117,9 +117,19 @@ def write_random_tasks(out: Path) -> Path:
     return path
 
 
+def not_real_time(results_json: Path) -> list[str]:
+    """The scored windows of a run whose timing check failed, each with its first reason."""
+    if not results_json.exists():
+        return []
+    return [f"{r['task']}: {r['timing']['invalid_reasons'][0]}" for r in json.loads(results_json.read_text())
+            if r.get("timing") and not r["timing"]["valid"]]
+
+
 def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path, attempts: int = 2,
                    task_file: Path | None = None) -> dict:
-    """One `rig run`; a failed run (e.g. a bridge FAULT on a loaded machine) is
+    """One `rig run`; a failed run (e.g. a bridge FAULT on a loaded machine), or
+    one with a scored window that was not real-time (the simulator behind the
+    wall clock, a camera below 90 %, a machine stall: results.json's timing), is
     retried once, and the report says so."""
     argv = e.argv(model, runs / e.label, task_file)
     folder = out / e.label
@@ -137,7 +147,12 @@ def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path, att
         entry.update(seconds=time.monotonic() - t0, exit=proc.returncode, attempts=attempt,
                      log=str(run_dir / "rig.lcmlog.zst"))
         if proc.returncode == 0:
-            break
+            invalid = not_real_time(run_dir / "results.json")
+            if not invalid or attempt == attempts:
+                break
+            entry.setdefault("first_failure", ("windows not real-time: " + "; ".join(invalid))[:160])
+            say(f"{e.label}: windows not real-time ({'; '.join(invalid)}): run again")
+            continue
         reason = next((line for line in reversed(proc.stdout.splitlines()) if line.startswith("rig: ")
                        and not line.startswith(("rig: stopped", "rig: stopping"))), "")
         entry.setdefault("first_failure", reason[5:][:120])

@@ -50,10 +50,26 @@ def by_task(entry: dict) -> dict[str, dict]:
     return {r["task"]: r for r in entry["results"]}
 
 
+INVALID_MARK = "‡"
+
+
+def timing_valid(result: dict) -> bool:
+    """False when the run's timing check (scoring.timing) found the window not real-time."""
+    return (result.get("timing") or {}).get("valid", True)
+
+
 def cell(entry: dict | None, task: str, key: str, spec: str = "{:.3f}") -> str:
     r = by_task(entry).get(task) if entry else None
     value = r.get(key) if r else None
-    return "—" if value is None else spec.format(value)
+    return "—" if value is None else spec.format(value) + ("" if timing_valid(r) else f" {INVALID_MARK}")
+
+
+def invalid_windows(entries: dict) -> list[str]:
+    """The footnote of every table: which scored windows were not real-time, and why."""
+    found = [f"{e['label']} / {r['task']}: " + "; ".join(r["timing"]["invalid_reasons"])
+             for e in entries.values() for r in e["results"] if not timing_valid(r)]
+    return [f"{INVALID_MARK} not a real-time measurement (kept after a retry; the goals do not judge it): "
+            + " · ".join(found) + "."] if found else []
 
 
 def joint3_travel(entry: dict) -> dict[str, float]:
@@ -74,9 +90,9 @@ def verdict(ok: bool | None) -> str:
 
 
 def best(entries: dict, labels, task: str, key: str):
-    """Smallest value of `key` for `task` over the labelled runs, with its label."""
-    values = [(by_task(entries[lb]).get(task, {}).get(key), lb) for lb in labels if lb in entries]
-    values = [(v, lb) for v, lb in values if v is not None]
+    """Smallest value of `key` for `task` over the labelled runs whose window was real-time, with its label."""
+    results = [(by_task(entries[lb]).get(task, {}), lb) for lb in labels if lb in entries]
+    values = [(r[key], lb) for r, lb in results if r.get(key) is not None and timing_valid(r)]
     return min(values) if values else (None, None)
 
 
@@ -89,9 +105,9 @@ JOINT3_REDUCTION = 10.0     # the weighted map's joint-3 travel at least this ma
 def goals_table(entries: dict, travel: dict, why: dict[str, str]) -> list[str]:
     rows = ["| goal | measured | result | what limits it |", "|---|---|---|---|"]
 
-    def row(text, value, label, must, aim, limit):
+    def row(text, value, label, must, aim, limit, judged_none=""):
         ok = None if value is None else value <= must
-        shown = "—" if value is None else f"{value:.3f} ({label})"
+        shown = (judged_none or "—") if value is None else f"{value:.3f} ({label})"
         result = verdict(ok) if not ok else f"met, aim {'met' if value <= aim else 'missed'}"
         rows.append(f"| {text} | {shown} | {result} | {limit if ok is False else ''} |")
 
@@ -102,8 +118,12 @@ def goals_table(entries: dict, travel: dict, why: dict[str, str]) -> list[str]:
                                        ("ellipse", "rms_error_mm", "mm", why["tracking"])):
             must, aim = goals[task]
             figure = "final error" if task == "positioning" else "r.m.s."
-            row(f"{task} {figure} ≤ {must} {unit} (aim ≤ {aim}), ksom {w}", *best(entries, labels, task, key),
-                must, aim, limit)
+            unjudged = any(key in r and not timing_valid(r) for lb in labels if lb in entries
+                           for r in [by_task(entries[lb]).get(task, {})])
+            # a window that was not real-time is not judged, nor is the goal on the other column alone
+            found = (None, None) if unjudged else best(entries, labels, task, key)
+            row(f"{task} {figure} ≤ {must} {unit} (aim ≤ {aim}), ksom {w}", *found,
+                must, aim, limit, f"not judged: a window not real-time {INVALID_MARK}" if unjudged else "")
     for task in ("line", "ellipse"):
         a, b = travel.get("ksom-min-norm", {}).get(task), travel.get("ksom-weighted", {}).get(task)
         ok = None if a is None or b is None else b * JOINT3_REDUCTION <= a
@@ -164,11 +184,12 @@ def random_tasks_table(entries: dict, task_file: Path) -> list[str]:
         key, name = ("rms_error_mm", "r.m.s. error (mm)") if line else ("final_error_px", "final error (px)")
         shown = []
         for c in cols:
-            value = by_task(entries[c]).get(t["name"], {}).get(key)
+            r = by_task(entries[c]).get(t["name"], {})
+            value = r.get(key)
             w = "weighted" if "weighted" in c else "min-norm"
-            if c.startswith("random-ksom"):
+            if c.startswith("random-ksom") and timing_valid(r):
                 ok[c].append(value is not None and value <= KSOM_GOALS[w]["line" if line else "positioning"][0])
-            shown.append("—" if value is None else f"{value:.3f}")
+            shown.append(cell(entries[c], t["name"], key))
         where = " → ".join("(" + ", ".join(f"{x:.3f}" for x in p) + ")" for p in (a, b))
         rows.append(f"| {t['name']} | {where} | {name} | " + " | ".join(shown) + " |")
     bounds = "; ".join(f"{w}: line ≤ {g['line'][0]} mm, positioning ≤ {g['positioning'][0]} px"
@@ -277,6 +298,8 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
            "training alone, `ksom_train --no-polish`); `-ff` = with "
            "the target's image velocity fed forward.", ""]
     md += seed1_table(entries, cfg7, travel) + [""]
+    powercube7 = {k: e for k, e in entries.items() if e["rig"] == "powercube7"}
+    md += invalid_windows({k: e for k, e in powercube7.items() if not k.startswith("random-")}) + [""]
     random_rows = random_tasks_table(entries, out / RANDOM_TASKS)
     if random_rows:
         md += ["### The same laws on random tasks inside Table 2", "",
@@ -284,7 +307,9 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
                "seed: the kinematic study's own (`ksom_experiment --print-tasks`, written to "
                "`random-tasks.json`), run with `rig run --tasks`; the configured ksom law with both maps, and "
                "ibvs-global-ff (the exact model Jacobian) as the reference.", ""] + random_rows + [""]
+        md += invalid_windows({k: e for k, e in powercube7.items() if k.startswith("random-")}) + [""]
     md += ["## Seed 2 (PD + RBF gravity compensation, 2-DOF vertical arm)", ""] + seed2_table(entries) + [""]
+    md += invalid_windows({k: e for k, e in entries.items() if e["rig"] == "vertical2"}) + [""]
     md += ["What the figures mean (both tables):", ""] + [f"* {line}" for line in
                                                           legend([r for e in entry_list for r in e["results"]])]
     md += ["* joint-3 travel: Σ |Δθ3| over the scored phase (SIM_TRUTH)", ""]
