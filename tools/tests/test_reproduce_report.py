@@ -64,3 +64,16 @@ def test_a_window_that_was_not_real_time_is_marked_and_not_judged(tmp_path):
                                    {"task": "ellipse", "timing": late}]))
     assert not_real_time(results) == ["ellipse: the host took a vCPU 154x (up to 110 ms)"]
     assert not_real_time(tmp_path / "missing.json") == []
+
+
+def test_the_random_tasks_verdict_counts_what_it_did_not_judge(tmp_path):
+    tasks = tmp_path / "random-tasks.json"
+    tasks.write_text(json.dumps({"tasks": [
+        {"name": "rline1", "task": "line", "from": [0.1, 0.4, 0.0], "to": [0.0, 0.5, 0.2]},
+        {"name": "rline2", "task": "line", "from": [0.2, 0.4, 0.1], "to": [0.0, 0.6, 0.2]}]}))
+    late = {"valid": False, "invalid_reasons": ["the host took a vCPU 47x (up to 100 ms)"]}
+    entries = {"random-ksom-min-norm": entry("random-ksom-min-norm", {
+        "rline1": {"rms_error_mm": 1.13, "timing": late}, "rline2": {"rms_error_mm": 0.35}})}
+    rows = random_tasks_table(entries, tasks)
+    assert next(r for r in rows if r.startswith("| rline1 ")).endswith("| 1.130 ‡ |")
+    assert next(r for r in rows if r.startswith("| all ")).endswith("| met (1 not judged ‡) |")

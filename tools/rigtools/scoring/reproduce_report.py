@@ -178,6 +178,7 @@ def random_tasks_table(entries: dict, task_file: Path) -> list[str]:
     rows = ["| task | from / start → to / goal (m) | figure | " + " | ".join(cols) + " |",
             "|---|---|---|" + "---|" * len(cols)]
     ok = {c: [] for c in cols}
+    unjudged = {c: 0 for c in cols}
     for t in tasks:
         line = t["task"] == "line"
         a, b = (t["from"], t["to"]) if line else (t["start"], t["goal"])
@@ -189,14 +190,17 @@ def random_tasks_table(entries: dict, task_file: Path) -> list[str]:
             w = "weighted" if "weighted" in c else "min-norm"
             if c.startswith("random-ksom") and timing_valid(r):
                 ok[c].append(value is not None and value <= KSOM_GOALS[w]["line" if line else "positioning"][0])
+            elif c.startswith("random-ksom"):
+                unjudged[c] += 1
             shown.append(cell(entries[c], t["name"], key))
         where = " → ".join("(" + ", ".join(f"{x:.3f}" for x in p) + ")" for p in (a, b))
         rows.append(f"| {t['name']} | {where} | {name} | " + " | ".join(shown) + " |")
     bounds = "; ".join(f"{w}: line ≤ {g['line'][0]} mm, positioning ≤ {g['positioning'][0]} px"
                        for w, g in KSOM_GOALS.items())
     rows.append(f"| all | | within the paper's tasks' must-reach bounds ({bounds}) | "
-                + " | ".join(verdict(all(ok[c]) if ok[c] else None) if c.startswith("random-ksom") else "(reference)"
-                             for c in cols) + " |")
+                + " | ".join(verdict(all(ok[c]) if ok[c] else None)
+                             + (f" ({unjudged[c]} not judged {INVALID_MARK})" if unjudged[c] else "")
+                             if c.startswith("random-ksom") else "(reference)" for c in cols) + " |")
     def left(a: dict) -> str:
         return "no features" if a.get("error_px") is None else f"|e| {a['error_px']:.2f} px"
 
