@@ -37,7 +37,7 @@ void axis_kernel(double sigma, int n, std::vector<double>& out) {
   for (int k = 0; k < n; ++k) out[k] = std::exp(-static_cast<double>(k * k) / (2 * sigma * sigma));
 }
 
-// sum[k] = Σ_i h_i · rows[i][k] for k < Len, node after node (as Eigen's += sums them: the same result).
+// sum[k] = Σ_i h_i · rows[i][k] for k < Len, node after node, in single precision (see sum_blocks).
 template <int Len>
 void accumulate(float* sum, const float* const* rows, const float* h, int count) {
   using Block = Eigen::Array<float, Len, 1>;
