@@ -2,7 +2,8 @@
 steal column of /proc/stat), or every real-time thread on a vCPU held by the
 kernel (a SCHED_FIFO 99 probe that wakes late without steal: the kernel's
 real-time budget, on 6.12+ kernels its fair server, giving starved normal
-tasks their 50 ms of each second).
+tasks their 50 ms of each second), or a slow spell: the probe woke late again
+and again, losing SLOW_LOST_S of SLOW_SPAN_S without steal.
 
 On the VM class the rig is developed on, the host now and then holds one vCPU
 for a whole 100 ms period, and when the rig's real-time threads fill a vCPU
@@ -40,6 +41,16 @@ POLL_S = 0.1
 # wake-up later than PROBE_GAP_S with less than half of it stolen is the kernel's.
 PROBE_SLEEP_S = 0.002
 PROBE_GAP_S = 0.03
+# A slow spell: no single wake-up that late, but wake-ups each more than SLOW_WAKE_S late
+# adding up to SLOW_LOST_S within SLOW_SPAN_S. Measured on 2026-12-25 (kernel 7.3, booted
+# preempt=none) with a FIFO 99 probe per vCPU, 1 ms sleeps, beside `make run`: in each run
+# one spell of ~100 ms in which both probes woke 3-8 ms late every time, 42-57 ms lost per
+# 100 ms with at most one tick of steal, exactly while verify_can found 49-184 emulated-module
+# replies later than the 8 ms ack window (up to 62 ms). Outside the spells no 100 ms lost
+# more than 27 ms; inside them woken real-time threads waited up to 24 ms on an idle vCPU.
+SLOW_WAKE_S = 0.001
+SLOW_SPAN_S = 0.1
+SLOW_LOST_S = 0.03
 STOLEN, HELD = "stolen", "held"
 
 
@@ -53,6 +64,9 @@ class Stall:
 
     def describe(self) -> str:
         seen = time.strftime("%H:%M:%S", time.localtime(self.end)) + f"{self.end % 1:.1f}"[1:]
+        if self.kind == HELD and self.end - self.start > 1.5 * self.seconds:
+            return (f"vCPU {self.cpu} ran its highest real-time thread late, {1e3 * self.seconds:.0f} ms lost in "
+                    f"{1e3 * (self.end - self.start):.0f} ms (not stolen: a slow spell; seen at {seen})")
         if self.kind == HELD:
             return (f"the kernel held every real-time thread on vCPU {self.cpu} for {1e3 * self.seconds:.0f} ms "
                     f"(not stolen: its real-time budget; seen at {seen})")
@@ -103,14 +117,36 @@ class StallWatch:
 
 
 def held_stall(line: str) -> Stall | None:
-    """A probe's report `cpu end_wall gap_s stolen_s` as a HELD stall, or None
-    when the host's steal explains at least half of the gap (the steal look
-    reports that one)."""
-    cpu, end, gap, stolen = line.split()
+    """A probe's report `cpu end_wall gap_s stolen_s [span_s]` as a HELD stall, or
+    None when the host's steal explains at least half of the gap (the steal look
+    reports that one). span_s: a slow spell's length (gap_s is then the time lost in it)."""
+    cpu, end, gap, stolen, *span = line.split()
     gap_s, stolen_s = float(gap), float(stolen)
     if stolen_s >= gap_s / 2:
         return None
-    return Stall(int(cpu), gap_s, float(end) - gap_s, float(end), HELD)
+    return Stall(int(cpu), gap_s, float(end) - (float(span[0]) if span else gap_s), float(end), HELD)
+
+
+class SlowSpell:
+    """Adds up the probe's late wake-ups: `wake(now, gap)` returns (lost_s, span_s)
+    once the wake-ups later than SLOW_WAKE_S within the last SLOW_SPAN_S have lost
+    SLOW_LOST_S, and starts counting afresh."""
+
+    def __init__(self, sleep_s: float = PROBE_SLEEP_S):
+        self.sleep_s = sleep_s
+        self.late: list[tuple[float, float]] = []        # (wake time, how late)
+
+    def wake(self, now: float, gap: float) -> tuple[float, float] | None:
+        late = gap - self.sleep_s
+        if late <= SLOW_WAKE_S:
+            return None
+        self.late = [(t, s) for t, s in self.late if now - t < SLOW_SPAN_S] + [(now, late)]
+        lost = sum(s for _, s in self.late)
+        if lost < SLOW_LOST_S:
+            return None
+        span = now - self.late[0][0] + self.late[0][1] + self.sleep_s
+        self.late = []
+        return lost, span
 
 
 def probe(cpu: int, parent: int) -> None:
@@ -127,6 +163,7 @@ def probe(cpu: int, parent: int) -> None:
     except PermissionError:        # below FIFO 99 a late wake-up proves nothing: no probe
         return
     last, stolen = time.monotonic(), read_steal()[cpu]
+    spell = SlowSpell()
     n = 0
     while True:
         time.sleep(PROBE_SLEEP_S)
@@ -135,6 +172,10 @@ def probe(cpu: int, parent: int) -> None:
         if now - last > PROBE_GAP_S:
             then = read_steal()[cpu]
             print(f"{cpu} {time.time():.4f} {now - last:.4f} {then - stolen:.3f}", flush=True)
+            stolen = then
+        elif (slow := spell.wake(now, now - last)) is not None:
+            then = read_steal()[cpu]
+            print(f"{cpu} {time.time():.4f} {slow[0]:.4f} {then - stolen:.3f} {slow[1]:.4f}", flush=True)
             stolen = then
         elif n % 100 == 0:                       # every ~0.2 s: the steal a gap is measured against
             stolen = read_steal()[cpu]

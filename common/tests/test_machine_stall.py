@@ -6,7 +6,8 @@ import subprocess
 import sys
 import time
 
-from rigcommon.machine_stall import HELD, STOLEN, TICK_S, StallWatch, StallWatchThread, held_stall, read_steal
+from rigcommon.machine_stall import (HELD, PROBE_SLEEP_S, SLOW_LOST_S, STOLEN, TICK_S, SlowSpell, StallWatch,
+                                    StallWatchThread, held_stall, read_steal)
 
 
 class Counters:
@@ -63,6 +64,38 @@ def test_a_late_probe_wake_up_without_steal_is_the_kernels_hold():
     assert held.kind == HELD and held.cpu == 1 and abs(held.seconds - 0.0523) < 1e-9
     assert abs(held.start - (1000.5 - 0.0523)) < 1e-9 and "held every real-time thread on vCPU 1" in held.describe()
     assert held_stall("0 1000.5 0.1010 0.100\n") is None  # the host's: the steal look reports it
+
+
+def wakes(spell: SlowSpell, gaps_ms: list[float], t0: float = 100.0) -> list[tuple[float, float]]:
+    found, now = [], t0
+    for gap in gaps_ms:
+        now += gap / 1e3
+        if (slow := spell.wake(now, gap / 1e3)) is not None:
+            found.append(slow)
+    return found
+
+
+def test_a_slow_spell_is_the_late_wake_ups_adding_up_to_its_threshold():
+    # The 2026-12-25 spell: wake-ups 3-8 ms apart where 2 ms were asked (~50 ms lost in 100 ms).
+    spell = [5.0, 7.0, 4.5, 6.0, 8.0, 5.5, 4.0, 6.5, 7.5, 5.0, 6.0, 4.5]
+    found = wakes(SlowSpell(), spell)
+    assert len(found) == 1
+    lost, span = found[0]
+    late = [g / 1e3 - PROBE_SLEEP_S for g in spell]
+    k = next(i for i in range(len(late)) if sum(late[:i + 1]) >= SLOW_LOST_S)   # reported on crossing
+    assert abs(lost - sum(late[:k + 1])) < 1e-9 and abs(span - sum(spell[:k + 1]) / 1e3) < 1e-9
+
+
+def test_normal_jitter_and_sparse_late_wake_ups_are_no_spell():
+    assert wakes(SlowSpell(), [2.06] * 5000) == []             # 60 µs late each: never counted
+    assert wakes(SlowSpell(), ([2.1] * 40 + [9.0]) * 100) == []  # 7 ms lost once per ~90 ms: below 30 ms in any 100 ms
+
+
+def test_a_slow_spell_line_is_a_held_stall_over_its_span():
+    held = held_stall("0 2000.0 0.0500 0.000 0.1000\n")      # 50 ms lost in 100 ms, nothing stolen
+    assert held.kind == HELD and abs(held.seconds - 0.05) < 1e-9 and abs(held.start - 1999.9) < 1e-9
+    assert "ran its highest real-time thread late, 50 ms lost in 100 ms" in held.describe()
+    assert held_stall("0 2000.0 0.0500 0.040 0.1000\n") is None   # mostly stolen: the steal look's
 
 
 def test_the_probes_run_at_fifo_99_one_per_vcpu_and_stop_with_the_watch():
