@@ -9,6 +9,8 @@
 #include <stdexcept>
 #include <tuple>
 
+#include "controller/truncated_pinv.hpp"
+
 namespace ctrl {
 
 double Decay::at(double fraction) const {
@@ -217,11 +219,7 @@ void KsomServoMap::derive(int idx) {
   const Mat66 ns = Mat66::Identity() - ur * ur.transpose();
   null_[idx] = w_inv_sqrt_.asDiagonal() * ns * w_sqrt_.asDiagonal();
   // Rank-r pseudo-inverse in the W metric: G = (W^{1/2}Ā)⁺_r W^{1/2}, so Ā G = I − N.
-  Eigen::Matrix<double, 4, 6> g = Eigen::Matrix<double, 4, 6>::Zero();
-  for (int r = 0; r < null_rank_; ++r)
-    if (svd.singularValues()[r] > 1e-12 * svd.singularValues()[0])
-      g += svd.matrixV().col(r) * svd.matrixU().col(r).transpose() / svd.singularValues()[r];
-  pinv_[idx] = g * w_sqrt_.asDiagonal();
+  pinv_[idx] = truncated_pseudo_inverse(svd, null_rank_) * w_sqrt_.asDiagonal();
   pack(idx);
 }
 

@@ -2,6 +2,8 @@
 
 #include <stdexcept>
 
+#include "controller/truncated_pinv.hpp"
+
 namespace ctrl {
 
 PolishStats polish_model(KsomModel& model, const ForwardMap& forward, double step_rad) {
@@ -21,12 +23,8 @@ PolishStats polish_model(KsomModel& model, const ForwardMap& forward, double ste
       ++stats.skipped;
       continue;
     }
-    // LJ has rank 3 (one point seen twice): the pseudo-inverse of the three largest singular values.
     const Eigen::JacobiSVD<Eigen::Matrix<double, 4, 6>> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Mat64 a = Mat64::Zero();
-    for (int k = 0; k < 3; ++k)
-      a += svd.matrixV().col(k) * (svd.matrixU().col(k).transpose() / svd.singularValues()[k]);
-    model.A[idx] = a;
+    model.A[idx] = truncated_pseudo_inverse(svd, 3);
   }
   return stats;
 }

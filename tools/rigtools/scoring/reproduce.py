@@ -25,7 +25,7 @@ from pathlib import Path
 from rigcommon.config import REPO_ROOT, load_rig, process_config
 
 from .. import models
-from .reproduce_report import RANDOM_TASKS, write_report
+from .reproduce_report import RANDOM_TASKS, timing_valid, write_report
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
 # The kinematic study's random tasks (its one definition), written as a task file.
@@ -122,7 +122,7 @@ def not_real_time(results_json: Path) -> list[str]:
     if not results_json.exists():
         return []
     return [f"{r['task']}: {r['timing']['invalid_reasons'][0]}" for r in json.loads(results_json.read_text())
-            if r.get("timing") and not r["timing"]["valid"]]
+            if not timing_valid(r)]
 
 
 def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path, attempts: int = 2,
