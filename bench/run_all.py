@@ -30,6 +30,13 @@ BUILD = REPO_ROOT / "build"
 PY = str(REPO_ROOT / ".venv" / "bin" / "python")
 
 
+def failure_text(output: str, lines: int = 2, width: int = 300) -> str:
+    """The last lines of a failed command (the failure, then what the machine did), each cut
+    to its first `width` characters, so a long stall list does not hide what failed."""
+    tail = [line.strip() for line in output.strip().splitlines() if line.strip()][-lines:]
+    return " / ".join(line if len(line) <= width else line[:width] + "…" for line in tail)
+
+
 @dataclass
 class Figure:
     key: str
@@ -63,7 +70,7 @@ class Bench:
         wall = time.perf_counter() - t0
         lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT ")]
         if proc.returncode != 0 or (not lines and not self.timed):
-            self.failures.append(f"exit {proc.returncode}: {(proc.stderr or proc.stdout).strip()[-300:]}")
+            self.failures.append(f"exit {proc.returncode}: {failure_text(proc.stderr or proc.stdout)}")
             return
         result = json.loads(lines[-1][7:]) if lines else {}
         if self.timed:
