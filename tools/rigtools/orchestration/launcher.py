@@ -252,7 +252,7 @@ class MachineStallPublisher:
         if not stalls:
             return ""
         return ("rig: during this run " + "; ".join(s.describe() for s in stalls)
-                + " — no process of the rig ran on that vCPU meanwhile (README, \"The machine's own stalls\")")
+                + " — no priority inside the guest helps against these (README, \"The machine's own stalls\")")
 
 
 def flush_pending_writes() -> None:
