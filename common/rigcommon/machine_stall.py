@@ -169,13 +169,12 @@ def probe(cpu: int, parent: int) -> None:
         time.sleep(PROBE_SLEEP_S)
         now = time.monotonic()
         n += 1
-        if now - last > PROBE_GAP_S:
+        gap = now - last
+        slow = None if gap > PROBE_GAP_S else spell.wake(now, gap)
+        if gap > PROBE_GAP_S or slow is not None:
             then = read_steal()[cpu]
-            print(f"{cpu} {time.time():.4f} {now - last:.4f} {then - stolen:.3f}", flush=True)
-            stolen = then
-        elif (slow := spell.wake(now, now - last)) is not None:
-            then = read_steal()[cpu]
-            print(f"{cpu} {time.time():.4f} {slow[0]:.4f} {then - stolen:.3f} {slow[1]:.4f}", flush=True)
+            lost, span = (gap, "") if slow is None else (slow[0], f" {slow[1]:.4f}")
+            print(f"{cpu} {time.time():.4f} {lost:.4f} {then - stolen:.3f}{span}", flush=True)
             stolen = then
         elif n % 100 == 0:                       # every ~0.2 s: the steal a gap is measured against
             stolen = read_steal()[cpu]
