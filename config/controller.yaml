@@ -108,12 +108,17 @@ powercube7:
       min_dv_px: 1.0e-3          # no A update when |Δv| is below this
       clamp_nodes: false         # true: keep θ_γ inside the joint limits (fewer collapses, worse tracking)
       max_correction_rad: 0      # > 0: trust bound on the linear correction in the θ_γ update
-      # After the paper's 500k patterns: A_γ of every node from exploratory moves of each joint in
-      # turn at θ_γ (±2 mrad, the features observed), its rank-3 pseudo-inverse (ksom_train
-      # --no-polish: the paper's map alone, as the paper-literal column uses). Kinematic study,
-      # configured law, seeds 1-5 (2026-12-25): min-norm line median / worst 0.76 / 8.46 mm ->
-      # 0.15 / 1.23 mm, weighted 0.39 / 1.02 -> 0.14 / 0.18 mm.
+      # After the paper's 500k patterns (ksom_train --no-polish: the paper's map alone, as the
+      # paper-literal column uses): first θ_γ smoothed along the arm's self-motion, each sweep
+      # moving every node half way towards its lattice neighbours' mean in the null space of its
+      # observed image Jacobian, back onto its own features, inside the joint limits by
+      # polish_limit_margin_rad; then A_γ of every node from exploratory moves of each joint in
+      # turn at θ_γ (±2 mrad, the features observed), its rank-3 pseudo-inverse. Kinematic study,
+      # configured law, seeds 1-5, median / worst (2026-12-25): min-norm line 0.76 / 8.46 mm
+      # trained alone, 0.15 / 1.23 with A_γ only, 0.14 / 0.16 with both; controller_cpp/bench/RESULTS.md.
       polish: true
+      polish_null_sweeps: 60
+      polish_limit_margin_rad: 0.1 # the bridge stops a joint 5° (0.087 rad) inside its limit
       snapshot_every: 200        # patterns between Fig. 3 eigenvalue snapshots (--snapshots)
   ibvs:
     weights: [1, 1, 1, 1, 1, 1]  # W for the weighted pseudo-inverse

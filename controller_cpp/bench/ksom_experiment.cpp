@@ -14,12 +14,14 @@
 // error (norm over the four stereo coordinates, no noise) over the last 1 s of
 // 30 s; joint-3 travel over the task.
 //
-// usage: ksom_experiment [--seeds N] [--patterns N] [--polish on|off] [--kp K] [--laws TEXT] [--sweep] [--approach-speed V]
-//                        [--diagnose DIR] [--quiet] [--verbose]
+// usage: ksom_experiment [--seeds N] [--patterns N] [--polish on|off] [--null-sweeps N] [--limit-margin RAD]
+//                        [--kp K] [--laws TEXT] [--sweep] [--approach-speed V] [--diagnose DIR] [--quiet] [--verbose]
 //        ksom_experiment --print-tasks   the random tasks as a task file for `rig run --tasks` (JSON), nothing else
 //   --laws TEXT   only the laws whose name contains TEXT (and the model reference)
 //   --polish on|off  A_γ of every node from exploratory joint moves after training
 //                 (polish_model; default: the config's ksom.training.polish)
+//   --null-sweeps N, --limit-margin RAD  the polish's null-space smoothing of θ_γ (smooth_null_space;
+//                 default: ksom.training.polish_null_sweeps, polish_limit_margin_rad; 0 sweeps: none)
 //   --verbose     one line per law, map, seed and task on stderr (with the approach's final error)
 //   --sweep       also the ablations of the continuous map and the null-space pull
 //   --diagnose D  write the diagnosis curves of the paper's line and ellipse
@@ -224,7 +226,7 @@ std::string fmt(double v, bool px) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir, laws_opt, approach_opt, polish_opt;
+  std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir, laws_opt, approach_opt, polish_opt, sweeps_opt, margin_opt;
   bool sweep = false, quiet = false, verbose = false, print_tasks = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -236,9 +238,12 @@ int main(int argc, char** argv) {
              !take_option(argc, argv, i, "--kp", &kp_opt) && !take_option(argc, argv, i, "--diagnose", &diagnose_dir) &&
              !take_option(argc, argv, i, "--laws", &laws_opt) &&
              !take_option(argc, argv, i, "--approach-speed", &approach_opt) &&
-             !take_option(argc, argv, i, "--polish", &polish_opt)) {
-      std::fprintf(stderr, "usage: ksom_experiment [--seeds N] [--patterns N] [--polish on|off] [--kp K] [--laws TEXT] "
-                           "[--sweep] [--approach-speed V] [--diagnose DIR] [--quiet] [--verbose]\n");
+             !take_option(argc, argv, i, "--polish", &polish_opt) &&
+             !take_option(argc, argv, i, "--null-sweeps", &sweeps_opt) &&
+             !take_option(argc, argv, i, "--limit-margin", &margin_opt)) {
+      std::fprintf(stderr, "usage: ksom_experiment [--seeds N] [--patterns N] [--polish on|off] [--null-sweeps N] "
+                           "[--limit-margin RAD] [--kp K] [--laws TEXT] [--sweep] [--approach-speed V] [--diagnose DIR] "
+                           "[--quiet] [--verbose]\n");
       return 2;
     }
   }
@@ -345,11 +350,14 @@ int main(int argc, char** argv) {
       t.seed = seed;
       if (!patterns_opt.empty()) t.patterns = parse_integer(patterns_opt, "--patterns");
       if (!polish_opt.empty()) t.polish = polish_opt == "on";
+      if (!sweeps_opt.empty()) t.polish_null_sweeps = int(parse_integer(sweeps_opt, "--null-sweeps"));
+      if (!margin_opt.empty()) t.polish_limit_margin_rad = parse_numbers(margin_opt, "--limit-margin").at(0);
       const auto t0 = std::chrono::steady_clock::now();
       maps.push_back({w3, seed, train_ksom(fwd, rig.workspace, t)});
       if (!quiet)
-        std::fprintf(stderr, "trained W3=%g seed %d in %.1f s\n", w3, seed,
-                     std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+        std::fprintf(stderr, "trained W3=%g seed %d in %.1f s, null-space twist %.4f\n", w3, seed,
+                     std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+                     null_space_twist(maps.back().model, fwd));
     }
 
   // results[law][w3][task] = per-seed scores
@@ -393,8 +401,16 @@ int main(int argc, char** argv) {
               kp, kDelay * 1000, kNoise);
   std::printf("configured ksom law: %s\n", describe(configured).c_str());
   const bool polished = polish_opt.empty() ? settings.training.polish : polish_opt == "on";
-  std::printf("maps: %s\n", polished ? "A_gamma of every node from exploratory moves after training (polish)"
-                                      : "the paper's training alone (no polish)");
+  const int null_sweeps = sweeps_opt.empty() ? settings.training.polish_null_sweeps : int(parse_integer(sweeps_opt, "--null-sweeps"));
+  const double limit_margin =
+      margin_opt.empty() ? settings.training.polish_limit_margin_rad : parse_numbers(margin_opt, "--limit-margin").at(0);
+  if (!polished)
+    std::printf("maps: the paper's training alone (no polish)\n");
+  else if (null_sweeps > 0)
+    std::printf("maps: polish after training: theta_gamma smoothed along the self-motion (%d sweeps, %.2f rad inside "
+                "the limits), then A_gamma of every node from exploratory moves\n", null_sweeps, limit_margin);
+  else
+    std::printf("maps: A_gamma of every node from exploratory moves after training (polish; no null-space smoothing)\n");
   if (approach_speed > 0)
     std::printf("approach: the target moves from the home tip to each start at %.3f m/s, then holds it for %.0f s\n",
                 approach_speed, kApproach);

@@ -40,6 +40,17 @@ config/controller.yaml (<rig>.ksom); the options override them.
   --help               this text
 )";
 
+std::string polish_text(const TrainingSettings& t, const TrainingStats& stats) {
+  if (!t.polish) return "the paper's map (no polish)";
+  char b[256];
+  if (t.polish_null_sweeps == 0) return "A_gamma from exploratory moves (polish)";
+  std::snprintf(b, sizeof b,
+                "polish: theta_gamma smoothed along the self-motion (%d sweeps, null-space twist %.3f -> %.3f, "
+                "%d nodes never moved), A_gamma from exploratory moves",
+                t.polish_null_sweeps, stats.twist_before, stats.twist_after, stats.smoothing.never_moved);
+  return b;
+}
+
 std::string settings_text(const TrainingSettings& t, double servo_sigma) {
   std::ostringstream s;
   s.precision(17);
@@ -54,7 +65,8 @@ std::string settings_text(const TrainingSettings& t, double servo_sigma) {
     << sc.sigma.final << "]\nsigma_prime: [" << sc.sigma_prime.initial << ", " << sc.sigma_prime.final
     << "]\nh_cutoff: " << sc.h_cutoff << "\nmin_dv_px: " << sc.min_dv_px << "\nclamp_nodes: "
     << (sc.clamp_nodes ? "true" : "false") << "\nmax_correction_rad: " << sc.max_correction_rad
-    << "\npolish: " << (t.polish ? "true" : "false") << "\nservo_sigma: " << servo_sigma << "\n";
+    << "\npolish: " << (t.polish ? "true" : "false") << "\npolish_null_sweeps: " << t.polish_null_sweeps
+    << "\npolish_limit_margin_rad: " << t.polish_limit_margin_rad << "\nservo_sigma: " << servo_sigma << "\n";
   return s.str();
 }
 
@@ -181,7 +193,7 @@ int run(int argc, char** argv) {
                static_cast<long long>(t.patterns), t.lattice.nx, t.lattice.ny, t.lattice.nz, t.weights[0], t.weights[1],
                t.weights[2], t.weights[3], t.weights[4], t.weights[5], seconds, t.patterns / seconds,
                100.0 * stats.patterns / std::max<std::int64_t>(1, stats.tried), stats.mean_error_last_px,
-               t.polish ? "A_gamma from exploratory moves (polish)" : "the paper's map (no polish)", out.c_str());
+               polish_text(t, stats).c_str(), out.c_str());
   return 0;
 }
 

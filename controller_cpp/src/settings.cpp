@@ -201,6 +201,10 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   tr.schedule.clamp_nodes = get<bool>(t, "clamp_nodes", wt);
   tr.schedule.max_correction_rad = get<double>(t, "max_correction_rad", wt);
   tr.polish = get<bool>(t, "polish", wt);
+  tr.polish_null_sweeps = get<int>(t, "polish_null_sweeps", wt);
+  tr.polish_limit_margin_rad = get<double>(t, "polish_limit_margin_rad", wt);
+  if (tr.polish_null_sweeps < 0) fail(wt + ".polish_null_sweeps", "must be >= 0");
+  if (tr.polish_limit_margin_rad < 0) fail(wt + ".polish_limit_margin_rad", "must be >= 0");
   a.snapshot_every = get<int>(t, "snapshot_every", wt);
 
   const std::string wi = w + ".ibvs";

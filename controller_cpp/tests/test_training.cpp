@@ -112,11 +112,56 @@ TEST(KsomTraining, PolishGivesEveryNodeTheWMetricPseudoInverseAtItsJoints) {
   EXPECT_GT(worst_before, 0.1) << "3000 patterns should leave the map poor";
   // central differences at 2 mrad, O(step²): measured 1.2e-6; the bound leaves 100× for other rigs
   EXPECT_LT(worst_after, 1e-4);
-  // train_ksom applies it when asked
+  // train_ksom applies it when asked (without the null-space smoothing, which moves θ_γ)
   s.polish = true;
+  s.polish_null_sweeps = 0;
   const KsomModel polished = train_ksom(r.forward, r.rig.workspace, s);
   for (int idx = 0; idx < m.size(); ++idx) EXPECT_EQ(polished.A[idx], m.A[idx]);
   EXPECT_THROW(polish_model(m, r.forward, 0.0), std::invalid_argument);
+}
+
+TEST(KsomTraining, NullSpaceSmoothingUntwistsTheMapKeepingEveryNodesFeatures) {
+  // A 5×5×5 map from 50k patterns: its neighbouring nodes sit at different places of the arm's
+  // self-motion. Smoothing must make them agree, keep each node's features, keep w_γ, and put
+  // every node it moved inside the shrunk limits.
+  Rig7 r;
+  TrainingSettings s = r.settings.training;
+  s.lattice = {5, 5, 5};
+  s.patterns = 50000;
+  s.polish = false;
+  const KsomModel trained = train_ksom(r.forward, r.rig.workspace, s);
+  const Vec6 lo = joint_min(r.rig.powercube7).array() + 0.1, hi = joint_max(r.rig.powercube7).array() - 0.1;
+  KsomModel m = trained;
+  const SmoothStats stats = smooth_null_space(m, r.forward, lo, hi, 30);
+  const double before = null_space_twist(trained, r.forward), after = null_space_twist(m, r.forward);
+  std::printf("null-space twist %.4f -> %.4f; moved %d, jumped %d, refused %d, never moved %d\n", before, after,
+              stats.moved, stats.jumped, stats.refused, stats.never_moved);
+  // measured 0.351 -> 0.040 (seed 3); half leaves room for other rigs, and a step that does nothing fails it
+  EXPECT_LT(after, 0.5 * before);
+  EXPECT_EQ(stats.moved + stats.jumped + stats.refused, 30 * m.size());
+  for (int idx = 0; idx < m.size(); ++idx) {
+    EXPECT_EQ(m.w[idx], trained.w[idx]);
+    EXPECT_EQ(m.A[idx], trained.A[idx]);
+    // smooth_null_space accepts a node within 0.05 px of the features it was trained to
+    EXPECT_LE((r.forward(m.theta[idx]) - r.forward(trained.theta[idx])).norm(), 0.05) << "node " << idx;
+    if (m.theta[idx] != trained.theta[idx]) {
+      EXPECT_TRUE((m.theta[idx].array() >= lo.array() - 1e-12).all() && (m.theta[idx].array() <= hi.array() + 1e-12).all())
+          << "node " << idx << " moved outside the box";
+    }
+  }
+  EXPECT_LT(stats.never_moved, m.size() / 10);
+  // train_ksom runs it before the polish, with the config's margin
+  s.polish = true;
+  s.polish_null_sweeps = 30;
+  s.polish_limit_margin_rad = 0.1;
+  TrainingStats ts;
+  const KsomModel polished = train_ksom(r.forward, r.rig.workspace, s, &ts);
+  for (int idx = 0; idx < m.size(); ++idx) EXPECT_EQ(polished.theta[idx], m.theta[idx]);
+  EXPECT_DOUBLE_EQ(ts.twist_before, before);
+  EXPECT_DOUBLE_EQ(ts.twist_after, after);
+  EXPECT_THROW(smooth_null_space(m, r.forward, lo, hi, -1), std::invalid_argument);
+  EXPECT_THROW(smooth_null_space(m, r.forward, hi, lo, 1), std::invalid_argument);
+  EXPECT_THROW(smooth_null_space(m, r.forward, lo, hi, 1, 0.0), std::invalid_argument);
 }
 
 class DefaultModels : public ::testing::Test {

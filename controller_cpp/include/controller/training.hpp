@@ -19,9 +19,12 @@ struct TrainingSettings {
   std::int64_t patterns = 500000;
   std::uint64_t seed = 1;            // initial lattice; the targets use seed + 1
   double margin_px = 2;              // target must be this far inside both images
-  // After the paper's run: A_γ of every node from exploratory moves (polish_model). false: the
-  // paper's map alone.
+  // After the paper's run: θ_γ smoothed along the self-motion (smooth_null_space, inside the
+  // limits by polish_limit_margin_rad), then A_γ of every node from exploratory moves
+  // (polish_model). false: the paper's map alone.
   bool polish = false;
+  int polish_null_sweeps = 0;          // smooth_null_space sweeps (0: none)
+  double polish_limit_margin_rad = 0;  // the smoothed θ_γ stay this far inside the joint limits
 };
 
 struct PolishStats {
@@ -36,9 +39,30 @@ struct PolishStats {
 // stay as trained. Only observations of the forward map, as the paper's training uses.
 PolishStats polish_model(KsomModel& model, const ForwardMap& forward, double step_rad = 2e-3);
 
+struct SmoothStats {
+  // node updates over all sweeps; jumped: onto its features from its neighbours' mean;
+  // refused: no way onto its features within the limits; never_moved: nodes refused in every sweep
+  int moved = 0, jumped = 0, refused = 0, never_moved = 0;
+};
+
+// Mean over lattice edges of |N_γ W^{1/2}(θ_γ' − θ_γ)|: how far neighbouring nodes' joints differ
+// along the arm's self-motion (N_γ: the null-space projector of the observed image Jacobian at θ_γ).
+double null_space_twist(const KsomModel& model, const ForwardMap& forward, double step_rad = 2e-3);
+// A redundancy resolution for the trained map, from observations of the forward map only: each
+// sweep moves every θ_γ along its self-motion (the null space of the observed image Jacobian)
+// by `rate` of the way towards the mean of its lattice neighbours' θ, then back onto the node's
+// own features with Newton steps inside [lo, hi]. A node that cannot get there (on another
+// branch of the self-motion than its neighbours, or outside the box) starts from its
+// neighbours' mean instead; if that fails too it stays. w_γ is not touched; run polish_model
+// after it (A_γ belong to the old θ_γ).
+SmoothStats smooth_null_space(KsomModel& model, const ForwardMap& forward, const Vec6& lo, const Vec6& hi,
+                              int sweeps, double rate = 0.5, double step_rad = 2e-3);
+
 struct TrainingStats {
   std::int64_t patterns = 0, tried = 0;
   double mean_error_last_px = 0;     // mean |u_t − v1| over the last 1 % of the run
+  SmoothStats smoothing;             // the polish's null-space smoothing (zero when it did not run)
+  double twist_before = 0, twist_after = 0;  // null_space_twist around it
 };
 
 // progress(done, total) is called every `report_every` patterns (and at the end).
