@@ -15,7 +15,8 @@
 // 30 s; joint-3 travel over the task.
 //
 // usage: ksom_experiment [--seeds N] [--patterns N] [--polish on|off] [--null-sweeps N] [--limit-margin RAD]
-//                        [--kp K] [--laws TEXT] [--sweep] [--approach-speed V] [--diagnose DIR] [--quiet] [--verbose]
+//                        [--kp K] [--laws TEXT] [--sweep] [--approach-speed V] [--diagnose DIR] [--json FILE]
+//                        [--quiet] [--verbose]
 //        ksom_experiment --print-tasks   the random tasks as a task file for `rig run --tasks` (JSON), nothing else
 //   --laws TEXT   only the laws whose name contains TEXT (and the model reference)
 //   --polish on|off  A_γ of every node from exploratory joint moves after training
@@ -24,6 +25,7 @@
 //                 default: ksom.training.polish_null_sweeps, polish_limit_margin_rad; 0 sweeps: none)
 //   --verbose     one line per law, map, seed and task on stderr (with the approach's final error)
 //   --sweep       also the ablations of the continuous map and the null-space pull
+//   --json FILE   also every score per law, map, task and seed as JSON (make reproduce's seed table)
 //   --diagnose D  write the diagnosis curves of the paper's line and ellipse
 //                 (seed 1, each law, both maps) as CSV files into D
 #include <algorithm>
@@ -226,7 +228,7 @@ std::string fmt(double v, bool px) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir, laws_opt, approach_opt, polish_opt, sweeps_opt, margin_opt;
+  std::string seeds_opt = "5", patterns_opt, kp_opt, diagnose_dir, laws_opt, approach_opt, polish_opt, sweeps_opt, margin_opt, json_path;
   bool sweep = false, quiet = false, verbose = false, print_tasks = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -240,10 +242,11 @@ int main(int argc, char** argv) {
              !take_option(argc, argv, i, "--approach-speed", &approach_opt) &&
              !take_option(argc, argv, i, "--polish", &polish_opt) &&
              !take_option(argc, argv, i, "--null-sweeps", &sweeps_opt) &&
-             !take_option(argc, argv, i, "--limit-margin", &margin_opt)) {
+             !take_option(argc, argv, i, "--limit-margin", &margin_opt) &&
+             !take_option(argc, argv, i, "--json", &json_path)) {
       std::fprintf(stderr, "usage: ksom_experiment [--seeds N] [--patterns N] [--polish on|off] [--null-sweeps N] "
                            "[--limit-margin RAD] [--kp K] [--laws TEXT] [--sweep] [--approach-speed V] [--diagnose DIR] "
-                           "[--quiet] [--verbose]\n");
+                           "[--json FILE] [--quiet] [--verbose]\n");
       return 2;
     }
   }
@@ -435,5 +438,32 @@ int main(int argc, char** argv) {
       for (const Score& s : res[law.name][w3]["positioning"]) j3.push_back(s.j3_travel);
       std::printf(" %.4f |\n", median(j3));
     }
+  if (!json_path.empty()) {
+    std::ofstream f(json_path);
+    if (!f) {
+      std::fprintf(stderr, "ksom_experiment: cannot write %s\n", json_path.c_str());
+      return 1;
+    }
+    // {"seeds": N, "scores": [{"law", "w3", "task", "group", "unit", "values": [seed 1..N]}]}
+    f << "{\"seeds\": " << seeds << ", \"scores\": [";
+    const char* sep = "\n";
+    for (const Law& law : laws)
+      for (double w3 : {1.0, 100.0})
+        for (const Task& task : tasks) {
+          f << sep << " {\"law\": \"" << law.name << "\", \"w3\": " << w3 << ", \"task\": \"" << task.name
+            << "\", \"group\": \"" << task.group << "\", \"unit\": \"" << (task.group == "positioning" ? "px" : "mm")
+            << "\", \"values\": [";
+          const char* vsep = "";
+          for (const Score& sc : res[law.name][w3][task.name]) {
+            char b[32];
+            std::snprintf(b, sizeof b, "%.6g", sc.value);
+            f << vsep << (std::isfinite(sc.value) ? b : "null");
+            vsep = ", ";
+          }
+          f << "]}";
+          sep = ",\n";
+        }
+    f << "\n]}\n";
+  }
   return 0;
 }

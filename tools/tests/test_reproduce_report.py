@@ -77,3 +77,18 @@ def test_the_random_tasks_verdict_counts_what_it_did_not_judge(tmp_path):
     rows = random_tasks_table(entries, tasks)
     assert next(r for r in rows if r.startswith("| rline1 ")).endswith("| 1.130 ‡ |")
     assert next(r for r in rows if r.startswith("| all ")).endswith("| met (1 not judged ‡) |")
+
+
+def test_a_failed_retry_keeps_the_attempt_that_completed(tmp_path):
+    from rigtools.scoring.reproduce import Attempt, kept_attempt
+    late = Attempt(0, ["line: the host took a vCPU 23x (up to 60 ms)"], "", tmp_path / "a", 87.0)
+    fault = Attempt(1, [], "rig: sim_arm exited with 1", tmp_path / "b", 12.0)
+    kept, note = kept_attempt([late, fault])
+    assert kept is late
+    assert note == "attempt 2 failed (exit 1): sim_arm exited with 1; attempt 1 kept"
+    good = Attempt(0, [], "", tmp_path / "c", 86.0)
+    kept, note = kept_attempt([late, good])
+    assert kept is good and note == "windows not real-time: line: the host took a vCPU 23x (up to 60 ms)"
+    kept, note = kept_attempt([fault, fault])
+    assert kept is None and note.startswith("attempt 1 failed (exit 1)")
+    assert kept_attempt([good]) == (good, "")

@@ -5,7 +5,7 @@ ksom (both weightings, the configured and the paper-literal law), ibvs-global
 and ibvs-local, three random lines and three random positionings inside
 Table 2 (the kinematic study's, `ksom_experiment --print-tasks`) with ksom
 (both maps) and ibvs-global-ff, seed 2's two square waves with pd-rbf and pd,
-runs ksom_analyze,
+runs ksom_analyze and the kinematic study of five training seeds per map,
 and writes reproduction/REPORT.md: every figure regenerated, and the
 paper-vs-rig table with each goal shown as met or missed, and the same as the
 self-contained REPORT.html. Only the newest run folder of each experiment is
@@ -25,6 +25,7 @@ from pathlib import Path
 from rigcommon.config import REPO_ROOT, load_rig, process_config
 
 from .. import models
+from . import seed_spread
 from .reproduce_report import RANDOM_TASKS, timing_valid, write_report
 
 RIG = str(REPO_ROOT / ".venv" / "bin" / "rig")
@@ -90,13 +91,13 @@ def train(weighting: str, reuse: bool, paper: bool = False) -> tuple[Path, float
     return path, time.monotonic() - t0
 
 
-def keep_compressed(label_runs: Path) -> None:
-    """The newest run folder of an experiment only, with compressed logs only."""
+def keep_compressed(label_runs: Path, keep: int = 1) -> None:
+    """The newest `keep` run folders of an experiment only, with compressed logs only."""
     from ..logs.clean import prune
     from ..logs.logfile import compress
     if not label_runs.is_dir():
         return
-    prune(label_runs, keep=1)
+    prune(label_runs, keep=keep)
     for run_dir in label_runs.iterdir():
         if not run_dir.is_dir() or run_dir.is_symlink():
             continue
@@ -125,43 +126,83 @@ def not_real_time(results_json: Path) -> list[str]:
             if not timing_valid(r)]
 
 
+@dataclass
+class Attempt:
+    exit: int
+    invalid: list[str]      # scored windows not real-time (completed runs)
+    reason: str             # the run's last `rig:` line (failed runs)
+    run_dir: Path
+    seconds: float
+
+
+def kept_attempt(attempts: list[Attempt]) -> tuple[Attempt | None, str]:
+    """The attempt whose results the report keeps (the newest that completed) and what the
+    report says of the others."""
+    completed = [a for a in attempts if a.exit == 0]
+    kept = completed[-1] if completed else None
+    notes = []
+    for n, a in enumerate(attempts, 1):
+        if a is kept:
+            continue
+        if a.exit == 0:
+            notes.append(f"windows not real-time: {'; '.join(a.invalid)}")
+        else:
+            notes.append(f"attempt {n} failed (exit {a.exit}): {a.reason[5:][:100]}")
+    if kept is not None and kept is not attempts[-1]:
+        notes.append(f"attempt {attempts.index(kept) + 1} kept")
+    return kept, "; ".join(notes)[:200]
+
+
 def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path, attempts: int = 2,
                    task_file: Path | None = None) -> dict:
     """One `rig run`; a failed run (e.g. a bridge FAULT on a loaded machine), or
     one with a scored window that was not real-time (the simulator behind the
     wall clock, a camera below 90 %, a machine stall: results.json's timing), is
-    retried once, and the report says so."""
+    retried once, and the report says so. When the retry fails where an earlier
+    attempt completed, the report keeps the earlier attempt's results (its
+    windows marked as they were) and its run folder."""
     argv = e.argv(model, runs / e.label, task_file)
     folder = out / e.label
-    entry = {"label": e.label, "rig": e.rig, "law": e.law, "weighting": e.weighting, "feed_forward": e.feed_forward,
-             "command": " ".join(argv[1:]), "results": [], "attempts": 0}
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    done: list[Attempt] = []
     for attempt in range(1, attempts + 1):
         say(f"{e.label}: {' '.join(a.replace(str(REPO_ROOT) + '/', '') for a in argv)}")
         t0 = time.monotonic()
         proc = subprocess.run(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        shutil.rmtree(folder, ignore_errors=True)
-        folder.mkdir(parents=True)
-        (folder / "output.txt").write_text(proc.stdout)
+        (folder / f"output-attempt-{attempt}.txt").write_text(proc.stdout)
         run_dir = (runs / e.label / "latest").resolve()
-        keep_compressed(runs / e.label)
-        entry.update(seconds=time.monotonic() - t0, exit=proc.returncode, attempts=attempt,
-                     log=str(run_dir / "rig.lcmlog.zst"))
-        if proc.returncode == 0:
-            invalid = not_real_time(run_dir / "results.json")
-            if not invalid or attempt == attempts:
-                break
-            entry.setdefault("first_failure", ("windows not real-time: " + "; ".join(invalid))[:160])
-            say(f"{e.label}: windows not real-time ({'; '.join(invalid)}): run again")
-            continue
+        # this attempt's folder, and a completed one before it while it may still be the one kept
+        keep_compressed(runs / e.label, keep=2 if any(a.exit == 0 for a in done) else 1)
         reason = next((line for line in reversed(proc.stdout.splitlines()) if line.startswith("rig: ")
                        and not line.startswith(("rig: stopped", "rig: stopping"))), "")
-        entry.setdefault("first_failure", reason[5:][:120])
-        say(f"{e.label} FAILED (exit {proc.returncode}): {reason}; see {folder / 'output.txt'}")
-    if (run_dir / "results.json").exists() and proc.returncode == 0:
-        entry["results"] = json.loads((run_dir / "results.json").read_text())
-        for png in run_dir.glob("*.png"):
-            if not png.name.startswith("ksom-fig"):     # the KSOM figures are in ksom-analysis-*/
-                shutil.copy(png, folder / png.name)
+        invalid = not_real_time(run_dir / "results.json") if proc.returncode == 0 else []
+        done.append(Attempt(proc.returncode, invalid, reason, run_dir, time.monotonic() - t0))
+        if proc.returncode == 0 and not invalid:
+            break
+        if attempt < attempts:
+            say(f"{e.label}: " + (f"windows not real-time ({'; '.join(invalid)})" if proc.returncode == 0 else
+                                  f"FAILED (exit {proc.returncode}): {reason}") + ": run again")
+    kept, note = kept_attempt(done)
+    used = kept or done[-1]
+    entry = {"label": e.label, "rig": e.rig, "law": e.law, "weighting": e.weighting, "feed_forward": e.feed_forward,
+             "command": " ".join(argv[1:]), "results": [], "attempts": len(done), "exit": used.exit,
+             "seconds": used.seconds, "log": str(used.run_dir / "rig.lcmlog.zst")}
+    if note:
+        entry["first_failure"] = note
+    (folder / f"output-attempt-{done.index(used) + 1}.txt").rename(folder / "output.txt")
+    if kept is None:
+        say(f"{e.label} FAILED (exit {used.exit}): {used.reason}; see {folder / 'output.txt'}")
+        return entry
+    if (kept.run_dir / "results.json").exists():
+        entry["results"] = json.loads((kept.run_dir / "results.json").read_text())
+    for png in kept.run_dir.glob("*.png"):
+        if not png.name.startswith("ksom-fig"):     # the KSOM figures are in ksom-analysis-*/
+            shutil.copy(png, folder / png.name)
+    if kept is done[-1]:
+        keep_compressed(runs / e.label, keep=1)
+    else:
+        say(f"{e.label}: {note}; its run folder {kept.run_dir} stays beside the failed retry's")
     return entry
 
 
@@ -187,6 +228,12 @@ def run(args) -> int:
                         "--errors", str(folder / "ksom_centre_errors.csv"), "--diagnose", str(folder)],
                        check=True, stdout=subprocess.DEVNULL)
         say(f"{variant} KSOM: {path.name} ({seconds:.1f} s), ksom_analyze → {folder}")
+    (out / seed_spread.STUDY_FILE).unlink(missing_ok=True)      # nothing carried over from an earlier run
+    if any(e.law == "ksom" for e in selected):
+        t_study = time.monotonic()
+        say(f"training seeds 1-{seed_spread.SEEDS} of both maps in the kinematic study (ksom_experiment)")
+        seed_spread.run_study(KSOM_EXPERIMENT, out)
+        say(f"kinematic study: {time.monotonic() - t_study:.0f} s")
     task_file = write_random_tasks(out) if any(e.random_tasks for e in selected) else None
     entries = [run_experiment(e, trained[models.variant_name(e.weighting, e.ksom_paper)]["model"] if e.weighting
                               else None, out, runs, task_file=task_file)

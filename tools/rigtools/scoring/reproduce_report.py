@@ -22,6 +22,7 @@ from .report import ksom_figures, save  # noqa: E402
 from .results import legend  # noqa: E402
 from .run_log import load_run  # noqa: E402
 from .scores import joint_travel_rad  # noqa: E402
+from .seed_spread import STUDY_FILE, configured_scores, section, verdict_row  # noqa: E402
 
 POWERCUBE7_COLUMNS = ["ksom-min-norm", "ksom-weighted", "ksom-paper-min-norm", "ksom-paper-weighted",
                       "ibvs-global", "ibvs-global-ff", "ibvs-local"]
@@ -294,7 +295,9 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
     md += ["## Training", ""] + [f"* {w}: `{Path(t['model']).name}`, {t['seconds']:.1f} s (training and caching)"
                                  for w, t in trained.items()] + [""]
     why = limits(cfg7.tasks["line"]["speed_m_s"], kp, cfg_ctrl["ksom"]["servo"]["kp"])
-    md += ["## Goals", ""] + goals_table(entries, travel, why) + [""]
+    study = out / STUDY_FILE
+    seed_rows = [verdict_row(configured_scores(study))] if study.exists() else []
+    md += ["## Goals", ""] + goals_table(entries, travel, why) + seed_rows + [""]
     md += ["## Seed 1 (KSOM, PowerCube 7-DOF): paper vs rig", "",
            f"Columns: the law and the map's weighting. `ksom-*`: the configured ksom law, what `make run` uses "
            f"({law_of(entries, 'ksom-min-norm')}); `ksom-paper-*`: the paper-literal law (`--ksom-paper`: the winner's "
@@ -312,6 +315,7 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
                "`random-tasks.json`), run with `rig run --tasks`; the configured ksom law with both maps, and "
                "ibvs-global-ff (the exact model Jacobian) as the reference.", ""] + random_rows + [""]
         md += invalid_windows({k: e for k, e in powercube7.items() if k.startswith("random-")}) + [""]
+    md += section(study)
     md += ["## Seed 2 (PD + RBF gravity compensation, 2-DOF vertical arm)", ""] + seed2_table(entries) + [""]
     md += invalid_windows({k: e for k, e in entries.items() if e["rig"] == "vertical2"}) + [""]
     md += ["What the figures mean (both tables):", ""] + [f"* {line}" for line in
