@@ -5,7 +5,8 @@ Run inside the private namespace: tools/isolate .venv/bin/python bench/bench_log
 Two sweeps, each step a fresh logger and a paced publisher in this process:
 small messages (target_t, ~100 B) at rising rates, and 320x240 RGB camera
 frames (230 kB) at rising rates. A step is lossless when the log holds every
-message sent; the result is the highest lossless step of each sweep. Both
+message sent; the result is the highest rate a lossless step achieved (a
+publisher that could not send as fast as asked is said to be the limit). Both
 sweeps run twice: into a plain log (`rig log --raw`) and into the
 zstd-compressed log `rig log` writes by default (`*.lcmlog.zst`).
 `--only plain|zstd` runs one of the two.
@@ -72,11 +73,13 @@ def sweep(tmp: Path, channel: str, make, rates, seconds: float, suffix: str = ".
         r = step(tmp, channel, make, rate, seconds, suffix)
         print(f"  {channel}{suffix}: asked {rate:g}/s, achieved {r['achieved']:.0f}/s, kept {r['kept']} of "
               f"{r['sent']} ({r['mb_s']:.1f} MB/s, file {r['ratio']:.1f}x smaller than the payloads)", flush=True)
-        if r["kept"] == r["sent"] and r["achieved"] >= 0.95 * rate:   # a step counts at the rate it was asked
-            best = r
+        # a lossless step counts at the rate the publisher achieved: past its limit (one publisher's
+        # sendmsg to the loopback group, ~22 µs a datagram on these VMs) it sends slower than asked
+        if r["kept"] == r["sent"] and (best is None or r["achieved"] > best["achieved"]):
+            best = {**r, "publisher_limited": r["achieved"] < 0.9 * rate}
         if r["achieved"] < 0.9 * rate:      # the publisher, not the logger, is the limit from here on
             break
-    return best or {"rate": 0.0, "achieved": 0.0, "mb_s": 0.0, "ratio": float("nan")}
+    return best or {"rate": 0.0, "achieved": 0.0, "mb_s": 0.0, "ratio": float("nan"), "publisher_limited": False}
 
 
 def main() -> int:
@@ -96,7 +99,8 @@ def main() -> int:
             frames = none if args.sweep == "small" else sweep(Path(d), "CAMERA", frame, FRAME_RATES, args.seconds, suffix)
             print(f"{kind}: highest lossless: {small['achieved']:.0f} small msg/s; {frames['achieved']:.0f} "
                   f"frames/s = {frames['mb_s']:.1f} MB/s")
-            result.update({f"{prefix}small_msgs_per_s": small["achieved"], f"{prefix}frames_per_s": frames["achieved"],
+            result.update({f"{prefix}small_publisher_limited": float(bool(small.get("publisher_limited"))),
+                           f"{prefix}small_msgs_per_s": small["achieved"], f"{prefix}frames_per_s": frames["achieved"],
                            f"{prefix}frames_mb_s": frames["mb_s"], f"{prefix}small_step": small["rate"],
                            f"{prefix}frames_step": frames["rate"]})
             if kind == "zstd":

@@ -170,10 +170,14 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
                    (">=", 60),
                    "the logger's disk writes (the rig needs 60 frames/s: two cameras at 30 Hz)"),
             Figure("frames_mb_s", "the same in MB/s", "MB/s"),
-            Figure("zstd_small_step", "compressed log (default): highest step of small messages kept with zero "
-                   "loss (asked rate)", "msg/s", (">=", 80000),
-                   LOGGER_LIMIT),
-            Figure("zstd_small_msgs_per_s", "the same, rate the publisher achieved", "msg/s"),
+            Figure("zstd_small_msgs_per_s", "compressed log (default): highest rate of small messages kept with "
+                   "zero loss (the rate the publisher achieved)", "msg/s", (">=", 80000),
+                   "one publisher: its sendmsg to the loopback multicast group costs ~22 µs a datagram on this VM "
+                   "(Python 46k, C++ 41k msg/s, 2026-12-25), and the logger kept every message it sent "
+                   "(see the next row)"),
+            Figure("zstd_small_publisher_limited", "the same: the publisher, not the logger, was the limit "
+                   "(1: it sent slower than asked and the logger lost nothing)", ""),
+            Figure("zstd_small_step", "the same, the step it was asked for", "msg/s"),
             Figure("zstd_frames_step", "compressed log (default): highest step of 320×240 RGB frames kept with "
                    "zero loss (asked rate)", "frames/s", (">=", 1920),
                    LOGGER_LIMIT),

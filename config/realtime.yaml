@@ -29,8 +29,9 @@ fifo_priority:
                        # children start SCHED_OTHER (SCHED_RESET_ON_FORK) unless listed here
   sim_arm_render: 40   # the simulator's render worker (a camera): below every control loop, above
                        # SCHED_OTHER, so a busy machine cannot take the cameras' frame rate
-  logger_receive: 30   # rig_logger's receive thread only (set by `rig log`): a busy machine must not
-                       # make it lose what the rig said; its writer and zstd threads stay SCHED_OTHER
+  logger_receive: 30   # rig_logger's receiving threads, its main one and liblcm's read thread (set by
+                       # `rig log`): a busy machine must not make it lose what the rig said; its
+                       # writer and zstd threads stay SCHED_OTHER
 # Start SCHED_OTHER and raise themselves when their start-up is done (the
 # render worker, a child of sim_arm, likewise once its scene is loaded):
 # seconds of imports, URDF loading and homing at FIFO priority would fill a

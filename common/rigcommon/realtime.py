@@ -121,6 +121,19 @@ def raise_thread(tid: int, name: str) -> bool:
     return True
 
 
+def raise_threads_of(pid: int, name: str, skip: str) -> list[int]:
+    """Every thread of process `pid` except those named `skip` (/proc/PID/task/TID/comm) to
+    `name`'s priority, where allowed; returns the threads raised."""
+    raised = []
+    for task in sorted(Path(f"/proc/{pid}/task").iterdir()):
+        try:
+            if (task / "comm").read_text().strip() != skip and raise_thread(int(task.name), name):
+                raised.append(int(task.name))
+        except OSError:         # the thread ended meanwhile
+            continue
+    return raised
+
+
 def lower_self() -> None:
     """Back to SCHED_OTHER (the launcher, once the rig has stopped: reports are not real-time)."""
     if os.sched_getscheduler(0) != os.SCHED_OTHER:

@@ -15,7 +15,10 @@
 //   rig_logger --lcm-url URL --channels REGEX --output FILE [--zstd LEVEL [--zstd-workers N]]
 #include <lcm/lcm-cpp.hpp>
 #include <poll.h>
+#include <pthread.h>
 #include <sys/resource.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
 #include <sys/syscall.h>
 #include <unistd.h>
 #include <zstd.h>
@@ -267,6 +270,32 @@ std::string with_max_recv_buffer(const std::string& url) {
   return url.substr(0, at) + key + std::to_string(rmem_max) + (end == std::string::npos ? "" : url.substr(end));
 }
 
+// Past net.core.rmem_max, for a process allowed to (CAP_NET_ADMIN: root, as in the
+// rig's private namespace): SO_RCVBUFFORCE on each of the process's UDP sockets (liblcm's;
+// its receiving one is not what lcm_get_fileno returns, a pipe its read thread signals).
+// The rmem_max of these machines (4 MiB, read-only inside a namespace) holds ~3k small
+// datagrams after the kernel's per-datagram overhead: 40 ms at 80k msg/s, less than the
+// host's vCPU steals. Returns the largest buffer the kernel granted and whether it was forced.
+std::pair<int, bool> force_recv_buffers(int bytes) {
+  int largest = 0;
+  bool forced = false;
+  for (int fd = 0; fd < 1024; ++fd) {
+    struct stat st{};
+    int type = 0;
+    socklen_t len = sizeof type;
+    if (fstat(fd, &st) != 0 || !S_ISSOCK(st.st_mode) ||
+        getsockopt(fd, SOL_SOCKET, SO_TYPE, &type, &len) != 0 || type != SOCK_DGRAM)
+      continue;
+    forced |= setsockopt(fd, SOL_SOCKET, SO_RCVBUFFORCE, &bytes, sizeof bytes) == 0;
+    int granted = 0;
+    len = sizeof granted;
+    if (getsockopt(fd, SOL_SOCKET, SO_RCVBUF, &granted, &len) == 0) largest = std::max(largest, granted);
+  }
+  return {largest, forced};
+}
+
+constexpr int kForcedRecvBuffer = 64 << 20;   // ~50k small datagrams: ~0.6 s at 80k msg/s
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -315,6 +344,9 @@ int main(int argc, char** argv) {
   }
   Writer writer(std::move(sink));
   std::thread writer_thread(&Writer::run, &writer);
+  // `rig log` raises every thread of this process to real-time priority except this one (and
+  // the zstd workers it starts, which inherit its SCHED_OTHER): liblcm's read thread included.
+  pthread_setname_np(writer_thread.native_handle(), "rig_log_writer");
   struct Handler {
     Writer* writer;
     void on(const lcm::ReceiveBuffer* rbuf, const std::string& channel) {
@@ -324,6 +356,10 @@ int main(int argc, char** argv) {
   } handler{&writer};
   lcm::Subscription* sub = lc.subscribe(channels, &Handler::on, &handler);
   sub->setQueueCapacity(1 << 20);
+  const auto [granted, forced] = force_recv_buffers(kForcedRecvBuffer);
+  if (granted > 0)
+    std::fprintf(stderr, "rig_logger: socket receive buffer %.1f MiB%s\n", granted / 1048576.0,
+                 forced ? " (forced past net.core.rmem_max)" : " (net.core.rmem_max; no CAP_NET_ADMIN to force more)");
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
   std::printf("ready\n");

@@ -8,6 +8,7 @@ import signal
 import socket
 import subprocess
 import time
+from pathlib import Path
 
 import lcm
 import zstandard
@@ -70,6 +71,12 @@ def test_logger_keeps_every_message_of_a_fast_burst(tmp_path):
     meta = json.loads((tmp_path / "burst.lcmlog.json").read_text())
     assert meta["messages"]["TARGET"] == n and meta["lost"]["TARGET"] == 0
     assert meta["recv_buffer"]["ok"] and meta["recv_buffer"]["effective"] >= 2097152
+    if os.geteuid() == 0:   # root (CI, tools/isolate) may force the buffer past net.core.rmem_max
+        rmem_max = int(Path("/proc/sys/net/core/rmem_max").read_text())
+        assert meta["recv_buffer"]["effective"] > 2 * rmem_max, meta["recv_buffer"]
+        assert "forced past net.core.rmem_max" in err
+        # its main thread and liblcm's read thread, which reads the socket; not the writer
+        assert meta["realtime_threads"] == 2, meta
     assert set(meta["config_hash"]) == {"powercube7", "vertical2"} and meta["git_revision"]
     assert meta["kernel_drops"] == 0
     assert "sequence gaps: none" in err

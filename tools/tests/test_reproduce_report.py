@@ -92,3 +92,16 @@ def test_a_failed_retry_keeps_the_attempt_that_completed(tmp_path):
     kept, note = kept_attempt([fault, fault])
     assert kept is None and note.startswith("attempt 1 failed (exit 1)")
     assert kept_attempt([good]) == (good, "")
+
+
+def test_a_goal_met_by_a_real_time_window_is_judged_beside_one_that_was_not():
+    from rigtools.scoring.reproduce_report import goals_table
+    late = {"valid": False, "invalid_reasons": ["the kernel held a vCPU's real-time threads 2x (up to 32 ms)"]}
+    entries = {
+        "ksom-min-norm": {**entry("ksom-min-norm", {"ellipse": {"rms_error_mm": 0.267}}), "rig": "powercube7"},
+        "ksom-paper-min-norm": {**entry("ksom-paper-min-norm", {"ellipse": {"rms_error_mm": 7.2, "timing": late}}),
+                                "rig": "powercube7"},
+    }
+    ellipse = next(r for r in goals_table(entries, {}, {"positioning": "", "tracking": "why"})
+                   if r.startswith("| ellipse r.m.s. ≤ 0.68 mm"))
+    assert "0.267 (ksom-min-norm)" in ellipse and "met, aim met" in ellipse, ellipse

@@ -94,7 +94,8 @@ def run(args) -> int:
         logger.wait()
         print(f"rig log: rig_logger failed to start (status {logger.returncode})", file=sys.stderr)
         return 1
-    realtime.raise_thread(logger.pid, "logger_receive")  # its receive thread only; writer and zstd stay normal
+    # its receiving threads (its main thread and liblcm's read thread); the writer and zstd stay normal
+    meta["realtime_threads"] = len(realtime.raise_threads_of(logger.pid, "logger_receive", skip="rig_log_writer"))
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))

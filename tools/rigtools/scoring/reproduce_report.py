@@ -121,8 +121,11 @@ def goals_table(entries: dict, travel: dict, why: dict[str, str]) -> list[str]:
             figure = "final error" if task == "positioning" else "r.m.s."
             unjudged = any(key in r and not timing_valid(r) for lb in labels if lb in entries
                            for r in [by_task(entries[lb]).get(task, {})])
-            # a window that was not real-time is not judged, nor is the goal on the other column alone
-            found = (None, None) if unjudged else best(entries, labels, task, key)
+            # a window that was not real-time is not judged; the goal is, on the other column, only
+            # when that column meets it (the unjudged one could only have met it too)
+            found = best(entries, labels, task, key)
+            if unjudged and (found[0] is None or found[0] > must):
+                found = (None, None)
             row(f"{task} {figure} ≤ {must} {unit} (aim ≤ {aim}), ksom {w}", *found,
                 must, aim, limit, f"not judged: a window not real-time {INVALID_MARK}" if unjudged else "")
     for task in ("line", "ellipse"):

@@ -17,7 +17,7 @@ MAPS = {1.0: "min-norm", 100.0: "weighted"}
 
 
 def run_study(ksom_experiment: Path, out: Path, seeds: int = SEEDS) -> Path:
-    """Runs the study (about 4 min on one core for 5 seeds) and returns its JSON file."""
+    """Runs the study (50 s on one core for 5 seeds, most of it training the 10 maps); returns its JSON file."""
     path = out / STUDY_FILE
     subprocess.run([str(ksom_experiment), "--seeds", str(seeds), "--laws", CONFIGURED, "--quiet",
                     "--json", str(path)], check=True, stdout=subprocess.DEVNULL)
