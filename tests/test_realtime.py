@@ -107,9 +107,10 @@ def test_priorities_out_of_range_are_refused(tmp_path, monkeypatch):
 
 
 @needs_fifo
-def test_rig_log_raises_only_the_loggers_receive_thread(tmp_path):
-    """`rig log` gives rig_logger's receive (main) thread its FIFO priority; the
-    writer thread, started before, stays SCHED_OTHER with its nicer value."""
+def test_rig_log_raises_the_loggers_receiving_threads_and_not_its_writer(tmp_path):
+    """`rig log` gives rig_logger's receiving threads their FIFO priority: its main thread and
+    liblcm's read thread, which empties the socket (left SCHED_OTHER until 2026-12-25); the
+    writer thread (`rig_log_writer`) stays SCHED_OTHER with its nicer value."""
     import json
     import signal
     import time
@@ -121,12 +122,14 @@ def test_rig_log_raises_only_the_loggers_receive_thread(tmp_path):
         while time.monotonic() < deadline:
             children = [int(p) for p in (Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split())]
             threads = realtime.snapshot(children[0]) if children else []
-            if any(t["policy"] == "SCHED_FIFO" for t in threads):
+            if sum(t["policy"] == "SCHED_FIFO" for t in threads) >= 2:
                 break
             time.sleep(0.1)
         fifo = [t for t in threads if t["policy"] == "SCHED_FIFO"]
-        assert len(fifo) == 1 and fifo[0]["priority"] == realtime.priority_of("logger_receive"), threads
-        assert any(t["policy"] == "SCHED_OTHER" for t in threads), threads
+        assert len(fifo) == 2 and all(t["priority"] == realtime.priority_of("logger_receive") for t in fifo), threads
+        assert all(t["thread"] == "rig_logger" for t in fifo), threads
+        writer = [t for t in threads if t["thread"] == "rig_log_writer"]
+        assert len(writer) == 1 and writer[0]["policy"] == "SCHED_OTHER", threads
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=20)
