@@ -75,9 +75,10 @@ def sweep(tmp: Path, channel: str, make, rates, seconds: float, suffix: str = ".
               f"{r['sent']} ({r['mb_s']:.1f} MB/s, file {r['ratio']:.1f}x smaller than the payloads)", flush=True)
         # a lossless step counts at the rate the publisher achieved: past its limit (one publisher's
         # sendmsg to the loopback group, ~22 µs a datagram on these VMs) it sends slower than asked
+        publisher_limited = r["achieved"] < 0.9 * rate
         if r["kept"] == r["sent"] and (best is None or r["achieved"] > best["achieved"]):
-            best = {**r, "publisher_limited": r["achieved"] < 0.9 * rate}
-        if r["achieved"] < 0.9 * rate:      # the publisher, not the logger, is the limit from here on
+            best = {**r, "publisher_limited": publisher_limited}
+        if publisher_limited:               # the publisher, not the logger, is the limit from here on
             break
     return best or {"rate": 0.0, "achieved": 0.0, "mb_s": 0.0, "ratio": float("nan"), "publisher_limited": False}
 

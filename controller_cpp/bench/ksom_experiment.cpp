@@ -346,15 +346,16 @@ int main(int argc, char** argv) {
     KsomModel model;
   };
   std::vector<Trained> maps;
+  TrainingSettings training = settings.training;   // the config's, with the options over it
+  if (!patterns_opt.empty()) training.patterns = parse_integer(patterns_opt, "--patterns");
+  if (!polish_opt.empty()) training.polish = polish_opt == "on";
+  if (!sweeps_opt.empty()) training.polish_null_sweeps = int(parse_integer(sweeps_opt, "--null-sweeps"));
+  if (!margin_opt.empty()) training.polish_limit_margin_rad = parse_numbers(margin_opt, "--limit-margin").at(0);
   for (double w3 : {1.0, 100.0})
     for (int seed = 1; seed <= seeds; ++seed) {
-      TrainingSettings t = settings.training;
+      TrainingSettings t = training;
       t.weights[2] = w3;
       t.seed = seed;
-      if (!patterns_opt.empty()) t.patterns = parse_integer(patterns_opt, "--patterns");
-      if (!polish_opt.empty()) t.polish = polish_opt == "on";
-      if (!sweeps_opt.empty()) t.polish_null_sweeps = int(parse_integer(sweeps_opt, "--null-sweeps"));
-      if (!margin_opt.empty()) t.polish_limit_margin_rad = parse_numbers(margin_opt, "--limit-margin").at(0);
       const auto t0 = std::chrono::steady_clock::now();
       maps.push_back({w3, seed, train_ksom(fwd, rig.workspace, t)});
       if (!quiet)
@@ -400,18 +401,15 @@ int main(int argc, char** argv) {
   }
 
   std::printf("ksom_experiment: %d training seeds per map, %lld patterns, 7x7x7, kp %.2f s^-1, 30 Hz, %.0f ms delay, "
-              "%.2f px noise\n", seeds, static_cast<long long>(maps[0].model.size() ? (patterns_opt.empty() ? settings.training.patterns : parse_integer(patterns_opt, "--patterns")) : 0),
+              "%.2f px noise\n", seeds, static_cast<long long>(training.patterns),
               kp, kDelay * 1000, kNoise);
   std::printf("configured ksom law: %s\n", describe(configured).c_str());
-  const bool polished = polish_opt.empty() ? settings.training.polish : polish_opt == "on";
-  const int null_sweeps = sweeps_opt.empty() ? settings.training.polish_null_sweeps : int(parse_integer(sweeps_opt, "--null-sweeps"));
-  const double limit_margin =
-      margin_opt.empty() ? settings.training.polish_limit_margin_rad : parse_numbers(margin_opt, "--limit-margin").at(0);
-  if (!polished)
+  if (!training.polish)
     std::printf("maps: the paper's training alone (no polish)\n");
-  else if (null_sweeps > 0)
+  else if (training.polish_null_sweeps > 0)
     std::printf("maps: polish after training: theta_gamma smoothed along the self-motion (%d sweeps, %.2f rad inside "
-                "the limits), then A_gamma of every node from exploratory moves\n", null_sweeps, limit_margin);
+                "the limits), then A_gamma of every node from exploratory moves\n", training.polish_null_sweeps,
+                training.polish_limit_margin_rad);
   else
     std::printf("maps: A_gamma of every node from exploratory moves after training (polish; no null-space smoothing)\n");
   if (approach_speed > 0)

@@ -42,8 +42,8 @@ config/controller.yaml (<rig>.ksom); the options override them.
 
 std::string polish_text(const TrainingSettings& t, const TrainingStats& stats) {
   if (!t.polish) return "the paper's map (no polish)";
-  char b[256];
   if (t.polish_null_sweeps == 0) return "A_gamma from exploratory moves (polish)";
+  char b[256];
   std::snprintf(b, sizeof b,
                 "polish: theta_gamma smoothed along the self-motion (%d sweeps, null-space twist %.3f -> %.3f, "
                 "%d nodes never moved), A_gamma from exploratory moves",

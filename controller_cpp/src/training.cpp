@@ -22,6 +22,11 @@ Eigen::Matrix<double, 4, 6> observed_scaled_jacobian(const ForwardMap& forward, 
   return m;
 }
 
+Mat64 rank3_pseudo_inverse(const Eigen::Matrix<double, 4, 6>& m) {
+  const Eigen::JacobiSVD<Eigen::Matrix<double, 4, 6>> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  return truncated_pseudo_inverse(svd, 3);
+}
+
 std::vector<int> lattice_neighbours(const Lattice& l, int idx) {
   const auto c = l.coords(idx);
   std::vector<int> out;
@@ -53,8 +58,7 @@ bool onto_features(const ForwardMap& forward, const Vec4& features, const Vec6& 
     }
     const auto m = observed_scaled_jacobian(forward, theta, w_inv_sqrt, step_rad);
     if (!m.allFinite()) return false;
-    const Eigen::JacobiSVD<Eigen::Matrix<double, 4, 6>> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    theta += w_inv_sqrt.cwiseProduct(truncated_pseudo_inverse(svd, 3) * (features - f));
+    theta += w_inv_sqrt.cwiseProduct(rank3_pseudo_inverse(m) * (features - f));
   }
   return false;
 }
@@ -68,8 +72,7 @@ double null_space_twist(const KsomModel& model, const ForwardMap& forward, doubl
   for (int idx = 0; idx < model.size(); ++idx) {
     const auto m = observed_scaled_jacobian(forward, model.theta[idx], w_inv_sqrt, step_rad);
     if (!m.allFinite()) continue;
-    const Eigen::JacobiSVD<Eigen::Matrix<double, 4, 6>> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    const Mat66 null = Mat66::Identity() - truncated_pseudo_inverse(svd, 3) * m;
+    const Mat66 null = Mat66::Identity() - rank3_pseudo_inverse(m) * m;
     for (int nb : lattice_neighbours(model.lattice, idx)) {
       sum += (null * w_sqrt.cwiseProduct(model.theta[nb] - model.theta[idx])).norm();
       ++edges;
@@ -100,8 +103,7 @@ SmoothStats smooth_null_space(KsomModel& model, const ForwardMap& forward, const
         ++stats.refused;
         continue;
       }
-      const Eigen::JacobiSVD<Eigen::Matrix<double, 4, 6>> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
-      const Mat64 pinv = truncated_pseudo_inverse(svd, 3);
+      const Mat64 pinv = rank3_pseudo_inverse(m);
       const Mat66 null = Mat66::Identity() - pinv * m;
       Vec6 mean = Vec6::Zero();
       const auto nbs = lattice_neighbours(model.lattice, idx);
@@ -141,8 +143,7 @@ PolishStats polish_model(KsomModel& model, const ForwardMap& forward, double ste
       ++stats.skipped;
       continue;
     }
-    const Eigen::JacobiSVD<Eigen::Matrix<double, 4, 6>> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    model.A[idx] = truncated_pseudo_inverse(svd, 3);
+    model.A[idx] = rank3_pseudo_inverse(m);
   }
   return stats;
 }
