@@ -31,6 +31,11 @@ powercube7:
   # still sees it: that camera's last sighting stands in for this long, so the arm
   # moves on instead of stopping where it hides the LED (0: hold at once).
   target_memory_s: 0.5
+  # ... but only while the target the other camera sees stays within this many px of
+  # where it was at that sighting: further, the goal moved (a new set point) and the
+  # old sighting is another goal's. The tasks' targets moved at most 4.7 px in 0.5 s
+  # (make reproduce's logs, 2026-12-25: the ellipse); a set point jumps tens to hundreds.
+  target_memory_max_shift_px: 10
   # Of each joint's max_velocity (config/rigs). Not 1: a command at the limit itself left the simulated
   # joint 1.000036x over it (make reproduce, 2026-12-17, random positionings that saturate the speed).
   velocity_limit_fraction: 0.99

@@ -65,7 +65,7 @@ ArmController::ArmController(const rig::Rig& rig, const ArmSettings& settings, s
       joints_(command_joints(rig, "powercube7", kArmServoed)),
       law_(make_arm_law(rig, settings, std::move(model))),
       target_velocity_(settings.feed_forward_smoothing, settings.set_point_jump_px_s),
-      target_memory_(settings.target_memory_s),
+      target_memory_(settings.target_memory_s, settings.target_memory_max_shift_px),
       ksom_(dynamic_cast<const KsomLaw*>(law_.get())) {}
 
 void ArmController::on_status(const rig::joint_status_t& status) {

@@ -127,6 +127,8 @@ ArmSettings load_arm_settings(const rig::Rig& rig, const YAML::Node& s) {
   a.stale_after_s = get<double>(s, "stale_after_s", w);
   a.status_stale_after_s = get<double>(s, "status_stale_after_s", w);
   a.target_memory_s = get<double>(s, "target_memory_s", w);
+  a.target_memory_max_shift_px = get<double>(s, "target_memory_max_shift_px", w);
+  if (a.target_memory_max_shift_px <= 0) fail(w + ".target_memory_max_shift_px", "must be > 0");
   const double fraction = get<double>(s, "velocity_limit_fraction", w);
   for (int i = 0; i < rig::PowerCube7::kActive; ++i)
     a.velocity_limit[i] = fraction * rig.powercube7.joints.at(i).max_velocity;

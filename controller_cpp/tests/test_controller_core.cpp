@@ -167,6 +167,42 @@ TEST(ArmController, TargetHiddenInOneCameraServoesOnItsLastSightingForABoundedTi
   EXPECT_EQ(c.counters().target_remembered, 1);
 }
 
+// A new set point that one camera cannot see (the arm hides it): the other
+// camera's target jumped, so the hidden camera's last sighting is the old goal
+// and must not be mixed with the new one (make reproduce's rpos3 drove the tip
+// out of the workspace on such a mix). A move within target_memory_max_shift_px
+// still recalls it.
+TEST(ArmController, TargetMemoryIsNotRecalledAfterTheVisibleTargetJumped) {
+  Arm a;
+  const double shift = a.settings.target_memory_max_shift_px;
+  ASSERT_GT(shift, 0.0);
+  ArmController c(a.rig, a.with(ArmLawKind::ibvs_global, 1.0));
+  c.on_status(arm_status(990000, a.home, 7));
+  const Vec4 ee = a.forward(a.home), target = ee + Vec4(20, -5, 18, -4);
+  ASSERT_EQ(c.on_features(features(1000000, 1, ee, target)).status.state, +rig::controller_status_t::SERVOING);
+
+  auto left_hidden = [&](std::int64_t utime, std::int64_t seq, const Vec4& t) {
+    auto f = features(utime, seq, ee, t);
+    f.target_valid[0] = false;
+    f.target[0] = f.target[1] = std::numeric_limits<double>::quiet_NaN();
+    return f;
+  };
+  // the right camera's target moved by less than the bound: recalled
+  ControllerOutput o = c.on_features(left_hidden(1033000, 2, target + Vec4(0, 0, 0.8 * shift, 0)));
+  EXPECT_EQ(o.status.state, +rig::controller_status_t::SERVOING);
+  EXPECT_EQ(c.counters().target_remembered, 1);
+  // ... by more: a new goal, the left sighting is the old one's: hold
+  o = c.on_features(left_hidden(1066000, 3, target + Vec4(0, 0, 1.2 * shift, 0)));
+  EXPECT_EQ(o.status.state, +rig::controller_status_t::HOLDING);
+  EXPECT_EQ(Eigen::Map<const Eigen::VectorXd>(o.command.value.data(), 7).norm(), 0.0);
+  EXPECT_EQ(c.counters().target_remembered, 1);
+  // both cameras see the new goal again, then the left loses it: its new sighting is recalled
+  const Vec4 moved = target + Vec4(60, 10, 90, 8);
+  c.on_features(features(1100000, 4, ee, moved));
+  EXPECT_EQ(c.on_features(left_hidden(1133000, 5, moved)).status.state, +rig::controller_status_t::SERVOING);
+  EXPECT_EQ(c.counters().target_remembered, 2);
+}
+
 // Issue 14: the null-space pull uses the measured joints, so the ksom law
 // with the pull holds on stale ARM_STATUS; the paper-literal law does not need them.
 TEST(ArmController, KsomPullNeedsFreshJointsThePaperLawDoesNot) {

@@ -18,7 +18,8 @@ def test_random_tasks_table_judges_each_map_against_its_own_bounds(tmp_path):
         "random-ksom-min-norm": entry("random-ksom-min-norm", {"rline1": {"rms_error_mm": 0.9},
                                                                "rpos1": {"final_error_px": 0.01, "approach": {
                                                                    "reached": False, "seconds": 20.1,
-                                                                   "error_px": None}}}),
+                                                                   "error_px": None,
+                                                                   "unseen": ["left camera: no target"]}}}),
         "random-ksom-weighted": entry("random-ksom-weighted", {"rline1": {"rms_error_mm": 0.9},
                                                                "rpos1": {"final_error_px": 0.02}}),
         "random-ibvs-global-ff": entry("random-ibvs-global-ff", {"rline1": {"rms_error_mm": 0.2}}),
@@ -32,7 +33,7 @@ def test_random_tasks_table_judges_each_map_against_its_own_bounds(tmp_path):
     assert verdicts.endswith("| **missed** | met | (reference) |"), verdicts
     assert "min-norm: line ≤ 0.7 mm" in verdicts and "weighted: line ≤ 1.3 mm" in verdicts
     assert rows[-1] == ("Approach timed out (scored from wherever the arm was, not from the task's start): "
-                        "rpos1 in random-ksom-min-norm (no features after 20 s).")
+                        "rpos1 in random-ksom-min-norm (no features after 20 s; left camera: no target).")
 
 
 def test_no_random_runs_no_table(tmp_path):

@@ -47,7 +47,7 @@ class LateTracker:
         f.utime, f.seq, f.n_cameras, f.source_utime, f.source_seq = utime + int(LATENCY_S * 1e6), self.k, 2, \
             [utime, utime], [self.k, self.k]
         f.paired, f.n, f.ee, f.target = True, 4, [100.0, 100.0, 100.0, 100.0], [100.0 + err, 100.0, 100.0, 100.0]
-        f.ee_valid = f.target_valid = [True, True]
+        f.ee_valid, f.target_valid = [True, True], self.target_seen()
         f.ee_area = f.target_area = [10.0, 10.0]
         f.ee_xyz = f.target_xyz = [0.0, 0.0, 0.0]
         t = rig.sim_truth_t()
@@ -61,6 +61,9 @@ class LateTracker:
         self.queue.sort(key=lambda q: q[0])
         self.k += 1
         self.next_frame += FRAME_S
+
+    def target_seen(self) -> list[bool]:
+        return [True, True]
 
     def handle_timeout(self, ms):
         deadline = time.monotonic() + ms / 1000
@@ -109,3 +112,21 @@ def test_a_vertical2_sample_is_scored_against_the_reference_of_its_instant():
     f.source_utime = [2_010]
     assert scenario.error_of(f).tolist() == [-25.0, 0.0]
     assert scenario.reference_at(500).tolist() == [95.0, 15.0]    # older than every set point: the oldest
+
+
+class HiddenTargetTracker(LateTracker):
+    """The tracker of the rpos3 approach in make reproduce: the arm hides the
+    target from the left camera, the right camera and the end effector are seen."""
+
+    def target_seen(self) -> list[bool]:
+        return [False, True]
+
+
+def test_an_approach_that_never_sees_the_target_says_which_camera_lost_it():
+    scenario = Scenario(HiddenTargetTracker(), "powercube7", "ksom")
+    task = make_task("powercube7", "positioning", scenario.rig.tasks)
+    task.approach_timeout = 0.3
+    task.timeout = 0.3
+    result = scenario.run_task(task)
+    assert result["approach"]["reached"] is False and result["approach"]["error_px"] is None
+    assert result["approach"]["unseen"] == ["left camera: no target"]

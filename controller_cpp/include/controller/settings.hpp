@@ -21,6 +21,7 @@ struct ArmSettings {           // powercube7
   double set_point_jump_px_s = 0;        // a target image speed above this is a jump to a new set point
   double stale_after_s = 0, status_stale_after_s = 0;
   double target_memory_s = 0;         // a camera's last target sighting stands in for this long
+  double target_memory_max_shift_px = 0;  // ... while the other camera's target moved at most this far
   Vec6 velocity_limit = Vec6::Zero();    // rad/s, joints 1-6
   TrainingSettings training;             // lattice, weights, schedule, seed
   int snapshot_every = 0;

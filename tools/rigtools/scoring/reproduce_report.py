@@ -206,9 +206,12 @@ def random_tasks_table(entries: dict, task_file: Path) -> list[str]:
                              + (f" ({unjudged[c]} not judged {INVALID_MARK})" if unjudged[c] else "")
                              if c.startswith("random-ksom") else "(reference)" for c in cols) + " |")
     def left(a: dict) -> str:
-        return "no features" if a.get("error_px") is None else f"|e| {a['error_px']:.2f} px"
+        after = f" after {a['seconds']:.0f} s"
+        if a.get("error_px") is not None:
+            return f"|e| {a['error_px']:.2f} px" + after
+        return "no features" + after + ("; " + ", ".join(a["unseen"]) if a.get("unseen") else "")
 
-    missed = [f"{t['name']} in {c} ({left(a)} after {a['seconds']:.0f} s)" for t in tasks for c in cols
+    missed = [f"{t['name']} in {c} ({left(a)})" for t in tasks for c in cols
               if (a := by_task(entries[c]).get(t["name"], {}).get("approach")) and not a["reached"]]
     if missed:
         rows += ["", "Approach timed out (scored from wherever the arm was, not from the task's start): "

@@ -108,6 +108,14 @@ class Scenario:
             return None
         return np.array(msg.target) - ee
 
+    def unseen(self, msg) -> list[str]:
+        """Which LED each camera did not find in `msg`, e.g. ["left camera: no target"]."""
+        names = [c.name for c in self.rig.cameras]
+        out = [f"{names[i]} camera: no end effector" for i, ok in enumerate(msg.ee_valid) if not ok]
+        if self.rig.name != "vertical2":
+            out += [f"{names[i]} camera: no target" for i, ok in enumerate(msg.target_valid) if not ok]
+        return out
+
     def _on_features(self, msg):
         err = self.error_of(msg)
         self.features = (msg, err)
@@ -184,6 +192,7 @@ class Scenario:
         t0 = time.monotonic()
         inside_since = None
         reached = True
+        unseen: list[str] = []
         while True:
             t = time.monotonic() - t0
             self.publish_target(task, "approach", t, task.start, np.zeros(len(task.start)))
@@ -197,11 +206,16 @@ class Scenario:
             else:
                 inside_since = None
             if t > task.approach_timeout:
+                unseen = self.unseen(self.features[0]) if err is None and self.features is not None else []
                 print(f"\nrig scenario: {task.name}: the arm did not reach the start point within "
-                      f"{task.approach_timeout:.0f} s (|e| = {err}); scoring from where it is", file=sys.stderr)
+                      f"{task.approach_timeout:.0f} s (|e| = {err}"
+                      + (f"; {', '.join(unseen)}" if unseen else "") + "); scoring from where it is",
+                      file=sys.stderr)
                 reached = False
                 break
         approach = {"reached": reached, "seconds": t, "error_px": err}
+        if not reached and unseen:
+            approach["unseen"] = unseen
         # Scored phase.
         before = {ch: c.lost for ch, c in self.seq.items()}
         window_start = int(time.time() * 1e6)
