@@ -8,8 +8,14 @@ model, an ideal joint integrator at 1 kHz, and a controller publishing
 velocity commands at 100 Hz) runs in a child process, as sim_arm and the
 controller would; the bridge runs here, with each cycle's start recorded.
 Cases: powercube7 at its configured 100 Hz, powercube7 asked for 1 kHz (its
-ceiling), vertical2 at 1 kHz. Reports achieved rate, period error p50/p99,
-overruns, reply timeouts and late replies.
+ceiling), vertical2 at 1 kHz in torque mode (its controller's mode). Reports
+achieved rate, period error p50/p99, overruns, reply timeouts and late replies.
+
+Both sides run at the priorities the launcher gives the rig
+(config/realtime.yaml) once their start-up is done: the bridge at
+arm_bridge's, the module side at sim_arm's with its CAN service at
+sim_arm_can's, memory locked. Without the privilege both run SCHED_OTHER and
+the header says so: such a figure is not what `make run` gets.
 """
 from __future__ import annotations
 
@@ -30,12 +36,13 @@ URL = "udpm://239.255.76.67:7799?ttl=0&recv_buf_size=2097152"
 PORT = 43500
 
 
-def serve(rig_name: str, bitrate: int) -> None:
+def serve(rig_name: str, bitrate: int, fifo: bool) -> None:
     """Child: modules + joints + a 100 Hz velocity controller, until SIGTERM."""
     import can
     import lcm
     import rig
     from powercube.canbus import enlarge_receive_buffer
+    from rigcommon import realtime
     from rigcommon.config import channel, load_rig
     from sim_arm.module_bus import ModuleBus
     from sim_arm.powercube_module import EmulatedModule
@@ -47,11 +54,18 @@ def serve(rig_name: str, bitrate: int) -> None:
     enlarge_receive_buffer(bus)
     modules = [EmulatedModule(j, watchdog_timeout=0.1) for j in r.joints]
     mbus = ModuleBus(bus, modules, bitrate=bitrate)
+    if fifo:        # as sim_arm: this loop at sim_arm's priority, its module-bus thread above the bridge
+        realtime.raise_thread(0, "sim_arm")
+        realtime.lock_memory()
     mbus.start()
     lc = lcm.LCM(URL)
     session = [None]
     lc.subscribe(channel("status"), lambda _c, d: session.__setitem__(0, rig.joint_status_t.decode(d).session))
     q = [0.0] * len(modules)
+    # the rig's own modes: velocity for the 7-DOF arm, torque (N·m) for the 2-DOF arm
+    torque = rig_name == "vertical2"
+    mode = rig.joint_command_t.TORQUE if torque else rig.joint_command_t.VELOCITY
+    amplitude = 0.5 if torque else 0.2
     last = next_cmd = time.monotonic()
     seq = 0
     print("ready", flush=True)
@@ -74,8 +88,8 @@ def serve(rig_name: str, bitrate: int) -> None:
         if session[0] is not None and now >= next_cmd and now - first_status[0] > 0.5:
             next_cmd = now + 0.01
             cmd = rig.joint_command_t()
-            cmd.utime, cmd.seq, cmd.session, cmd.mode = int(time.time() * 1e6), seq, session[0], 1
-            cmd.value = [0.2 * np.sin(0.5 * now + k) for k in range(len(modules))]
+            cmd.utime, cmd.seq, cmd.session, cmd.mode = int(time.time() * 1e6), seq, session[0], mode
+            cmd.value = [amplitude * np.sin(0.5 * now + k) for k in range(len(modules))]
             cmd.n = len(cmd.value)
             seq += 1
             lc.publish(channel("command"), cmd.encode())
@@ -83,17 +97,19 @@ def serve(rig_name: str, bitrate: int) -> None:
     bus.shutdown()
 
 
-def measure(rig_name: str, cycle_hz: float, seconds: float, bitrate: int) -> dict:
+def measure(rig_name: str, cycle_hz: float, seconds: float, bitrate: int, fifo: bool) -> dict:
     import cProfile
     import can
     import lcm
+    import rig as rig_types
     from arm_bridge.bridge import Bridge
     from powercube.canbus import enlarge_receive_buffer
     from arm_bridge.safety import Settings
+    from rigcommon import realtime
     from rigcommon.config import load_rig, process_config
 
-    child = subprocess.Popen([sys.executable, __file__, "--serve", rig_name, "--bitrate", str(bitrate)],
-                             stdout=subprocess.PIPE, text=True)
+    child = subprocess.Popen([sys.executable, __file__, "--serve", rig_name, "--bitrate", str(bitrate),
+                              *(["--fifo"] if fifo else [])], stdout=subprocess.PIPE, text=True)
     try:
         assert child.stdout.readline().strip() == "ready"
         r = load_rig(rig_name)
@@ -102,6 +118,9 @@ def measure(rig_name: str, cycle_hz: float, seconds: float, bitrate: int) -> dic
         bus = can.Bus(interface="udp_multicast", channel="239.74.163.2", port=PORT, fd=False)
         enlarge_receive_buffer(bus)
         bridge = Bridge(r, settings, lcm.LCM(URL), bus)
+        if fifo:        # as arm_bridge's main: homing and the cycle at its priority, memory locked
+            realtime.raise_thread(0, "arm_bridge")
+            realtime.lock_memory()
         bridge.start()
         starts: list[float] = []
         inner = bridge.cycle
@@ -120,6 +139,8 @@ def measure(rig_name: str, cycle_hz: float, seconds: float, bitrate: int) -> dic
             bridge.run(stop)
         bus.shutdown()
     finally:
+        if fifo:
+            realtime.lower_self()       # the next case starts its processes SCHED_OTHER, as the launcher does
         child.send_signal(signal.SIGTERM)
         child.wait(timeout=10)
     t = np.asarray(starts[int(0.5 * cycle_hz):])          # skip the first half second
@@ -129,7 +150,8 @@ def measure(rig_name: str, cycle_hz: float, seconds: float, bitrate: int) -> dic
     return dict(rig=rig_name, n=len(r.joints), target_hz=cycle_hz,
                 achieved_hz=(len(t) - 1) / (t[-1] - t[0]), p50_ms=float(np.percentile(err, 50)),
                 p99_ms=float(np.percentile(err, 99)), overruns=bridge.overruns,
-                timeouts=d.timeouts, late=d.stray, state=bridge.state, cycles=len(starts),
+                timeouts=d.timeouts, late=d.stray, state=bridge.state, ok_state=rig_types.joint_status_t.OK,
+                cycles=len(starts),
                 frames=d.sent + d.received)
 
 
@@ -138,23 +160,27 @@ def main() -> int:
     p.add_argument("--seconds", type=float, default=5.0)
     p.add_argument("--bitrate", type=int, default=1_000_000)
     p.add_argument("--serve", default=None, help=argparse.SUPPRESS)
+    p.add_argument("--fifo", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.serve:
-        serve(args.serve, args.bitrate)
+        serve(args.serve, args.bitrate, args.fifo)
         return 0
+    from rigcommon import realtime
     from rigcommon.netns import require_isolated
     require_isolated("bench_bridge")
+    fifo, why = realtime.available()
     print(f"# {platform.node()} {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"load {os.getloadavg()[0]:.2f}, bus model {args.bitrate / 1e6:g} Mbit/s, {args.seconds:g} s per case")
+          f"load {os.getloadavg()[0]:.2f}, bus model {args.bitrate / 1e6:g} Mbit/s, {args.seconds:g} s per case, "
+          + ("the launcher's real-time priorities" if fifo else f"SCHED_OTHER ({why}): not what make run gets"))
     print("| rig | modules | target Hz | achieved Hz | period error p50 ms | p99 ms | overruns | "
           "reply timeouts | late replies | frames | final state |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    result = {}
+    result = {"fifo": float(fifo)}
     for rig_name, hz in (("powercube7", 100.0), ("powercube7", 1000.0), ("vertical2", 1000.0)):
-        m = measure(rig_name, hz, args.seconds, args.bitrate)
+        m = measure(rig_name, hz, args.seconds, args.bitrate, fifo)
         key = f"{rig_name}_{hz:g}hz"
         result.update({f"{key}_achieved_hz": m["achieved_hz"], f"{key}_p50_ms": m["p50_ms"],
-                       f"{key}_p99_ms": m["p99_ms"], f"{key}_ok": float(m["state"] == "OK")})
+                       f"{key}_p99_ms": m["p99_ms"], f"{key}_ok": float(m["state"] == m["ok_state"])})
         print(f"| {m['rig']} | {m['n']} | {m['target_hz']:g} | {m['achieved_hz']:.1f} | {m['p50_ms']:.3f} | "
               f"{m['p99_ms']:.3f} | {m['overruns']} | {m['timeouts']} | {m['late']} | {m['frames']} | "
               f"{m['state']} |", flush=True)

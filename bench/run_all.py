@@ -156,7 +156,8 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
             Figure("powercube7_1000hz_achieved_hz", "7 modules, velocity mode, 1 kHz asked (bus ceiling ≈ 530–640 Hz)", hz),
             Figure("vertical2_1000hz_achieved_hz", "2 modules, torque mode, 1 kHz asked", hz),
             Figure("vertical2_1000hz_p99_ms", "2 modules, 1 kHz, period error p99", ms, ("<=", 0.5),
-                   "Python scheduling jitter on a shared 2-core VM")]),
+                   "Python scheduling jitter on a shared 2-core VM"),
+            Figure("fifo", "both sides at the launcher's real-time priorities (1: yes, 0: SCHED_OTHER)", "")]),
         Bench("simulator alone, a client polling every module at 100 Hz", [PY, "bench/bench_sim.py", "--seconds", "10"], [
             Figure("powercube7_rtf_mean", "powercube7 real-time factor", x, (">=", 0.95),
                    "two cameras rendered by pybullet's TinyRenderer on CPU"),
