@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from rigcommon.config import REPO_ROOT, config_dir, fnv1a64, rig_file
+from rigcommon.parent_death import die_with_parent
 
 MODELS = REPO_ROOT / "build" / "models"
 KSOM_TRAIN = REPO_ROOT / "build" / "controller_cpp" / "ksom_train"
@@ -25,7 +26,7 @@ def analyze(model: Path, rig_name: str, folder: Path) -> None:
     subprocess.run([str(KSOM_ANALYZE), "--rig", rig_name, "--model", str(model),
                     "--eigenvalues", str(folder / "ksom_eigenvalues.csv"),
                     "--errors", str(folder / "ksom_centre_errors.csv")],
-                   check=True, stdout=subprocess.DEVNULL)
+                   check=True, stdout=subprocess.DEVNULL, preexec_fn=die_with_parent)
     if snapshots_of(model).exists():
         (folder / "ksom_training_eigenvalues.csv").write_bytes(snapshots_of(model).read_bytes())
 
@@ -58,7 +59,7 @@ def ensure_model(rig_name: str, say=print, weighting: str = "min-norm", paper: b
     tmp = path.with_suffix(".part")
     cmd = [str(KSOM_TRAIN), "--rig", rig_name, "--out", str(tmp), "--snapshots", str(snapshots_of(path)),
            *WEIGHTINGS[weighting], *(["--no-polish"] if paper else [])]
-    result = subprocess.run(cmd, stdout=sys.stdout, stderr=sys.stderr)
+    result = subprocess.run(cmd, stdout=sys.stdout, stderr=sys.stderr, preexec_fn=die_with_parent)
     if result.returncode != 0:
         raise RuntimeError(f"ksom_train failed ({result.returncode}): {' '.join(cmd)}")
     tmp.rename(path)

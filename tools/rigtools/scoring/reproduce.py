@@ -23,6 +23,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from rigcommon.config import REPO_ROOT, load_rig, process_config
+from rigcommon.parent_death import die_with_parent
 
 from .. import models
 from . import seed_spread
@@ -114,7 +115,7 @@ def keep_compressed(label_runs: Path, keep: int = 1) -> None:
 def write_random_tasks(out: Path) -> Path:
     path = out / RANDOM_TASKS
     path.write_text(subprocess.run([str(KSOM_EXPERIMENT), "--print-tasks"], check=True, capture_output=True,
-                                   text=True).stdout)
+                                   text=True, preexec_fn=die_with_parent).stdout)
     return path
 
 
@@ -169,7 +170,8 @@ def run_experiment(e: Experiment, model: Path | None, out: Path, runs: Path, att
     for attempt in range(1, attempts + 1):
         say(f"{e.label}: {' '.join(a.replace(str(REPO_ROOT) + '/', '') for a in argv)}")
         t0 = time.monotonic()
-        proc = subprocess.run(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        proc = subprocess.run(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              preexec_fn=die_with_parent)   # a stopped reproduce leaves no rig running
         (folder / f"output-attempt-{attempt}.txt").write_text(proc.stdout)
         run_dir = (runs / e.label / "latest").resolve()
         # this attempt's folder, and a completed one before it while it may still be the one kept
@@ -226,7 +228,7 @@ def run(args) -> int:
         subprocess.run([str(models.KSOM_ANALYZE), "--rig", "powercube7", "--model", str(path),
                         "--eigenvalues", str(folder / "ksom_eigenvalues.csv"),
                         "--errors", str(folder / "ksom_centre_errors.csv"), "--diagnose", str(folder)],
-                       check=True, stdout=subprocess.DEVNULL)
+                       check=True, stdout=subprocess.DEVNULL, preexec_fn=die_with_parent)
         say(f"{variant} KSOM: {path.name} ({seconds:.1f} s), ksom_analyze → {folder}")
     (out / seed_spread.STUDY_FILE).unlink(missing_ok=True)      # nothing carried over from an earlier run
     if any(e.law == "ksom" for e in selected):

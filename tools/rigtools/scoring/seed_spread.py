@@ -9,6 +9,8 @@ import statistics
 import subprocess
 from pathlib import Path
 
+from rigcommon.parent_death import die_with_parent
+
 SPREAD_LIMIT = 2.0
 SEEDS = 5
 CONFIGURED = "configured"        # the study's name of the configured law starts with this
@@ -20,7 +22,7 @@ def run_study(ksom_experiment: Path, out: Path, seeds: int = SEEDS) -> Path:
     """Runs the study (50 s on one core for 5 seeds, most of it training the 10 maps); returns its JSON file."""
     path = out / STUDY_FILE
     subprocess.run([str(ksom_experiment), "--seeds", str(seeds), "--laws", CONFIGURED, "--quiet",
-                    "--json", str(path)], check=True, stdout=subprocess.DEVNULL)
+                    "--json", str(path)], check=True, stdout=subprocess.DEVNULL, preexec_fn=die_with_parent)
     return path
 
 
