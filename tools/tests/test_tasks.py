@@ -142,8 +142,8 @@ def test_square_wave_figures():
         rec.features.append((at(t), np.array([x, 15.0])))
     res = rec.results("vertical2", "pd", v2.joints)
     assert res["steady_state_error_px"] == pytest.approx(2.0, abs=0.05)
-    # 10 % and 90 % of the 30 px step on a response that ends 2 px short: tau * ln 25
-    assert res["rise_time_s"] == pytest.approx(0.3 * math.log(25), rel=0.02)
+    # 10 % and 90 % of the response's own 28 px (it ends 2 px short of the 30 px step): tau * ln 9
+    assert res["rise_time_s"] == pytest.approx(0.3 * math.log(9), rel=0.01)
     assert res["overshoot_px"] == pytest.approx(0.0, abs=1e-9)
 
 

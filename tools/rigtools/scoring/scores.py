@@ -161,7 +161,14 @@ def square_wave_metrics(t_s, x, center: float, amplitude: float, frequency: floa
     steady-state error (mean |x − new level| over the half period's last
     quarter), the 10–90 % rise time and the overshoot past the new level
     (px, 0 when none), each averaged over the steps. `level(t)` is the
-    reference's sign (±1) at time t."""
+    reference's sign (±1) at time t.
+
+    The rise time is the response's own: 10 % to 90 % of the way from its
+    value at the step to its steady-state value (the last quarter's mean), the
+    textbook definition. Measured against the reference's levels instead, a
+    response that gravity leaves short of both levels "rose" in 0 s (make
+    reproduce's pd on square-y: 31 px short of a 30 px step). A step after
+    which the response moves less than 10 % of the reference's step has none."""
     if len(t_s) == 0:
         return {"steady_state_error_px": None, "rise_time_s": None, "overshoot_px": None}
     t, x = np.asarray(t_s, float), np.asarray(x, float)
@@ -178,12 +185,13 @@ def square_wave_metrics(t_s, x, center: float, amplitude: float, frequency: floa
         tail = seg & (t >= t1 - 0.25 * half)
         steady.append(float(np.mean(np.abs(x[tail] - new))))
         sign = np.sign(new - old)
-        progress = (x[seg] - old) * sign / abs(new - old)
-        ts = t[seg]
-        hit10 = ts[np.argmax(progress >= 0.1)] if np.any(progress >= 0.1) else None
-        hit90 = ts[np.argmax(progress >= 0.9)] if np.any(progress >= 0.9) else None
-        if hit10 is not None and hit90 is not None:
-            rises.append(float(hit90 - hit10))
+        start, final = x[seg][0], float(np.mean(x[tail]))
+        if abs(final - start) >= 0.1 * abs(new - old):
+            progress, ts = (x[seg] - start) / (final - start), t[seg]
+            hit10 = ts[np.argmax(progress >= 0.1)] if np.any(progress >= 0.1) else None
+            hit90 = ts[np.argmax(progress >= 0.9)] if np.any(progress >= 0.9) else None
+            if hit10 is not None and hit90 is not None:
+                rises.append(float(hit90 - hit10))
         overshoots.append(float(max(0.0, np.max((x[seg] - new) * sign))))
         k += 1
     mean = lambda v: float(np.mean(v)) if v else None
@@ -205,7 +213,8 @@ LEGEND = {
                                   "over the window",
     "max_joint_speed_ratio": "speed/limit: largest |joint speed| / its Table 1 limit over the window",
     "steady_state_error_px": "steady-state px: mean |error| of the stepped axis over the last quarter of "
-                             "each half period; rise s: 10–90 %; overshoot px: past the new level "
+                             "each half period; rise s: 10–90 % of the response's own change (from its value at the "
+                             "step to its steady state); overshoot px: past the new level "
                              "(averaged over the steps after the first)",
     "error": "|e|: norm of target − end effector over the four stereo image coordinates "
              "(vertical2: reference − end effector, two); a sample belongs to the window when its "
