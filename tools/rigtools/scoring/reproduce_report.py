@@ -23,6 +23,7 @@ from .results import legend  # noqa: E402
 from .run_log import load_run  # noqa: E402
 from .scores import joint_travel_rad  # noqa: E402
 from .seed_spread import STUDY_FILE, configured_scores, section, verdict_row  # noqa: E402
+from . import ablations  # noqa: E402
 
 POWERCUBE7_COLUMNS = ["ksom-min-norm", "ksom-weighted", "ksom-paper-min-norm", "ksom-paper-weighted",
                       "ibvs-global", "ibvs-global-ff", "ibvs-local"]
@@ -322,6 +323,7 @@ def write_report(out: Path, entry_list: list[dict], trained: dict, cfg7, kp: flo
                "ibvs-global-ff (the exact model Jacobian) as the reference.", ""] + random_rows + [""]
         md += invalid_windows({k: e for k, e in powercube7.items() if k.startswith("random-")}) + [""]
     md += section(study)
+    md += ablations.section(study)
     md += ["## Seed 2 (PD + RBF gravity compensation, 2-DOF vertical arm)", ""] + seed2_table(entries) + [""]
     md += invalid_windows({k: e for k, e in entries.items() if e["rig"] == "vertical2"}) + [""]
     md += ["What the figures mean (both tables):", ""] + [f"* {line}" for line in

@@ -19,10 +19,11 @@ MAPS = {1.0: "min-norm", 100.0: "weighted"}
 
 
 def run_study(ksom_experiment: Path, out: Path, seeds: int = SEEDS) -> Path:
-    """Runs the study (50 s on one core for 5 seeds, most of it training the 10 maps); returns its JSON file."""
+    """Runs the study, every law (50 s on one core for 5 seeds, most of it training the 10 maps; the
+    ablation table reads the other laws); returns its JSON file."""
     path = out / STUDY_FILE
-    subprocess.run([str(ksom_experiment), "--seeds", str(seeds), "--laws", CONFIGURED, "--quiet",
-                    "--json", str(path)], check=True, stdout=subprocess.DEVNULL, preexec_fn=die_with_parent)
+    subprocess.run([str(ksom_experiment), "--seeds", str(seeds), "--quiet", "--json", str(path)],
+                   check=True, stdout=subprocess.DEVNULL, preexec_fn=die_with_parent)
     return path
 
 
@@ -76,10 +77,10 @@ def section(path: Path) -> list[str]:
         return []
     rows = configured_scores(path)
     return ["## Training seeds (kinematic study)", "",
-            f"`ksom_experiment --seeds {max(len(r['values']) for r in rows)} --laws configured`: maps of both "
+            f"`ksom_experiment --seeds {max(len(r['values']) for r in rows)}`: maps of both "
             "weightings trained with seeds 1–5 (the rig uses the config's seed), each polished as "
             "`make run`'s, the configured ksom law in the kinematic loop (features at 30 Hz, 40 ms late, "
             "0.03 px noise; no LCM), on the paper's tasks and the random ones above, each from the home "
-            "pose as the rig's scenario. Line and ellipse: r.m.s. |tip − target| over the whole task (mm); "
+            "pose (the rig's scenario starts each task where the one before ended). Line and ellipse: r.m.s. |tip − target| over the whole task (mm); "
             f"positioning: r.m.s. of the true pixel error over its last 1 s (px). * = a seed beyond "
             f"{SPREAD_LIMIT:g}× the median.", ""] + table(rows) + [""]
