@@ -284,11 +284,14 @@ int main(int argc, char** argv) {
   lat_pull.null_corrections = 0;
   const KsomServoOptions configured = settings.servo;
   // The remedies of the issue-14 study together (continuous k-nearest map, pull K_n 3 with the config's
-  // leak corrections, integral 1 s^-2): what `make run` uses when config turns them on.
+  // leak corrections, integral 1 s^-2): what `make run` uses when config turns them on. Without the
+  // delay compensation, which the config turns on: the "+ delay" rows are that remedy's ablation
+  // (with it inherited, "remedies + ff" and "remedies + ff + delay" were the same law).
   KsomServoOptions remedies = settings.servo;
   remedies.continuous = true;
   remedies.null_gain = 3;
   remedies.integral_gain = 1;
+  remedies.delay_compensation = false;
   KsomServoOptions paper_delay;
   paper_delay.delay_compensation = true;
   KsomServoOptions remedies_delay = remedies;
