@@ -5,7 +5,7 @@ Run inside the namespace:
 
 The module side (emulated modules on udp_multicast with the 1 Mbit/s bus
 model, an ideal joint integrator at 1 kHz, and a controller publishing
-velocity commands at 100 Hz) runs in a child process, as sim_arm and the
+commands at 100 Hz) runs in a child process, as sim_arm and the
 controller would; the bridge runs here, with each cycle's start recorded.
 Cases: powercube7 at its configured 100 Hz, powercube7 asked for 1 kHz (its
 ceiling), vertical2 at 1 kHz in torque mode (its controller's mode). Reports
@@ -37,7 +37,7 @@ PORT = 43500
 
 
 def serve(rig_name: str, bitrate: int, fifo: bool) -> None:
-    """Child: modules + joints + a 100 Hz velocity controller, until SIGTERM."""
+    """Child: modules + joints + a 100 Hz controller in the rig's mode, until SIGTERM."""
     import can
     import lcm
     import rig
