@@ -22,21 +22,21 @@ def by_law(path: Path) -> list[tuple[str, str, dict[str, list]]]:
             for law in laws for w3 in sorted(w for l, w in rows if l == law)]
 
 
+def fmt(value: float, unit: str) -> str:
+    """A value as the seed table shows it; a lost seed is infinitely bad."""
+    return "lost" if value == float("inf") else ("{:.3f}" if unit == "px" else "{:.2f}").format(value)
+
+
 def cell(values: list | None, unit: str) -> str:
     if not values:
         return "—"
     med, worst, _ = spread(values)
-    spec = "{:.3f}" if unit == "px" else "{:.2f}"
-    show = lambda v: "lost" if v == float("inf") else spec.format(v)
-    return f"{show(med)} / {show(worst)}"
+    return f"{fmt(med, unit)} / {fmt(worst, unit)}"
 
 
 def worst_of(tasks: dict[str, list], prefix: str, unit: str) -> str:
     values = [v for name, vs in tasks.items() if name.startswith(prefix) for v in vs]
-    if not values:
-        return "—"
-    worst = spread(values)[1]
-    return "lost" if worst == float("inf") else ("{:.3f}" if unit == "px" else "{:.2f}").format(worst)
+    return fmt(spread(values)[1], unit) if values else "—"
 
 
 def table(rows: list[tuple[str, str, dict[str, list]]]) -> list[str]:

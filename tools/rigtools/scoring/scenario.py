@@ -214,7 +214,7 @@ class Scenario:
                 reached = False
                 break
         approach = {"reached": reached, "seconds": t, "error_px": err}
-        if not reached and unseen:
+        if unseen:
             approach["unseen"] = unseen
         # Scored phase.
         before = {ch: c.lost for ch, c in self.seq.items()}
