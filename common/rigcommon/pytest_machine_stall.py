@@ -4,7 +4,8 @@ held every real-time thread on it for 30 ms or more) runs once more, and the
 summary says which and why. On this VM class both happen now and then, no
 process inside the guest can prevent either, and both trip the emulated
 modules' 60 ms watchdog as they would real modules'. A failure without such a
-stall, or a second failure, stands. RIG_PROC_STAT names another file to read
+stall, or a second failure, stands. The `machine_stalls` fixture lets a test
+attribute one fault to a stall itself, at the time it happened. RIG_PROC_STAT names another file to read
 the steal counters from, without the probes (this plugin's own test)."""
 from __future__ import annotations
 
@@ -30,6 +31,16 @@ def pytest_sessionstart(session):
         return
     thread.start()
     _WATCH.append(thread)
+
+
+@pytest.fixture
+def machine_stalls():
+    """between(start, end) -> the stalls this session's watch saw overlapping
+    [start, end] (wall clock, time.time()); [] where nothing watches. For a test
+    that must tell a fault the machine caused from one the rig caused."""
+    def between(start: float, end: float):
+        return _WATCH[0].watch.between(start, end) if _WATCH else []
+    return between
 
 
 @pytest.hookimpl(tryfirst=True)

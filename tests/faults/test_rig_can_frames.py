@@ -3,7 +3,16 @@ sim_arm (powercube7): 100,000 frames of wrong DLC, unknown command, wrong
 echo, wrong module id and garbage ids, for the bridge (reply ids) and for
 the emulated modules (host ids), paced at a rate the bus could carry. Both
 must count every frame they read in its class (PROCESS_STATUS), nothing
-may crash or fault, and the arm must move on command afterwards."""
+may crash or fault, and the arm must move on command afterwards.
+
+The flood lasts 20 s. On a VM whose host takes a vCPU for 80 ms or more
+(a CI run on 2026-12-25 saw 1164 stalls of 50-190 ms in 12 min), the bridge
+goes silent that long now and then and the modules' 80 ms watchdog trips, as
+real modules' would: a FAULT that has nothing to do with the frames. The
+test resets such a FAULT at once, as an operator would, so the rest of the
+flood still meets a running bridge, and at the end accepts it only where the
+session's stall watch saw the machine stop a vCPU just before it; any other
+FAULT stands."""
 from __future__ import annotations
 
 import math
@@ -19,11 +28,14 @@ from powercube import ids
 from powercube.canbus import bus_settings, open_bus
 from rigcommon.config import load_rig
 
-from .udp import drops
+from .udp import deaf, receive_buffer_errors
 
 N = int(os.environ.get("RIG_FAULTS_CAN_N", "100000"))
 RATE = 5000                       # frames/s injected (a 1 Mbit/s bus carries ~7400 8-byte frames/s)
-CAN_PORT = 43113                  # python-can udp_multicast's default port
+# A FAULT the machine caused: a stall seen within this long before the bridge published it
+# (the modules' watchdog, 80 ms; the bridge's next cycle, 10 ms; the stall watch looks every
+# 100 ms and only after the stall has ended).
+EXPLAINED_WITHIN_S = 0.3
 S = rig.joint_status_t
 CATEGORIES = ("wrong DLC", "unknown command", "wrong echo", "wrong module id", "garbage id")
 OURS = [j.module_id for j in load_rig("powercube7").joints]
@@ -135,18 +147,42 @@ def frames(n: int, seed: int = 9):
     return out, kinds, at_bridge, at_sim
 
 
-def test_malformed_can_frames(arm_rig, fault_row):
+class FaultEpisodes:
+    """The bridge's FAULTs on ARM_STATUS, one entry per run of FAULT statuses:
+    (wall time of its first status, its message)."""
+
+    def __init__(self):
+        self.episodes: list[tuple[float, str]] = []
+        self.faulted = False
+
+    def watch(self, channel, m) -> None:
+        if channel != "ARM_STATUS":
+            return
+        faulted = m.bridge_state == S.FAULT
+        if faulted and not self.faulted:
+            self.episodes.append((m.utime / 1e6, m.message))
+        self.faulted = faulted
+
+
+def reset_request(session: int) -> rig.bridge_request_t:
+    m = rig.bridge_request_t()
+    m.utime, m.session, m.request = int(time.time() * 1e6), session, rig.bridge_request_t.RESET_FAULT
+    m.reason = "fault test: a FAULT during the malformed-frame flood"
+    return m
+
+
+def test_malformed_can_frames(arm_rig, fault_row, machine_stalls):
     mon = arm_rig.mon
-    bridge, sim = arm_rig.proc("arm_bridge"), arm_rig.proc("sim_arm")
     msgs, kinds, want_bridge, want_sim = frames(N)
     before = {p: mon.fresh_status(p) for p in ("arm_bridge", "sim_arm")}
     base = {p: dict(zip(s.counter_name, s.counter_value)) for p, s in before.items()}
-    dropped_before = {p.name: drops(p.pid, CAN_PORT) for p in (bridge, sim)}
-    faults = []
-    mon.watchers.append(lambda ch, m: ch == "ARM_STATUS" and m.bridge_state == S.FAULT and faults.append(m.message))
+    overflowed_before = receive_buffer_errors()
+    faults = FaultEpisodes()
+    mon.watchers.append(faults.watch)
     where = bus_settings()
     injector = open_bus("fault test", where["interface"], where["channel"])
-    t0 = time.monotonic()
+    deaf(injector)
+    t0, resets = time.monotonic(), 0
     try:
         batch = max(1, RATE // 200)
         for k in range(0, len(msgs), batch):
@@ -155,16 +191,26 @@ def test_malformed_can_frames(arm_rig, fault_row):
             due = t0 + (k + batch) / RATE
             while time.monotonic() < due:
                 mon.lc.handle_timeout(1)
+                if faults.faulted and resets < len(faults.episodes):
+                    mon.publish("ARM_BRIDGE_REQUEST", reset_request(arm_rig.session))
+                    resets += 1
     finally:
         injector.shutdown()
     seconds = time.monotonic() - t0
     mon.spin(0.5)
+    if faults.faulted:          # one at the flood's very end: reset too, then judged as the others
+        mon.publish("ARM_BRIDGE_REQUEST", reset_request(arm_rig.session))
+        mon.spin(3.0, until=lambda: not faults.faulted)
+    stalls = {t: machine_stalls(t - EXPLAINED_WITHIN_S, t) for t, _ in faults.episodes}
+    unexplained = [f"{message} ({time.strftime('%H:%M:%S', time.localtime(t))})"
+                   for t, message in faults.episodes if not stalls[t]]
+    explained = [f"{message.split('.')[0]}, after {stalls[t][-1].describe()}"
+                 for t, message in faults.episodes if stalls[t]]
     after = {p: mon.fresh_status(p, required=False) for p in ("arm_bridge", "sim_arm")}
     alive = arm_rig.alive() and all(after[p] is not None and after[p].pid == before[p].pid for p in after)
     got = {p: {k: v - base[p].get(k, 0) for k, v in zip(s.counter_name, s.counter_value)} if s else {}
            for p, s in after.items()}
-    lost = {p.name: drops(p.pid, CAN_PORT) - dropped_before[p.name] if p.exit_code() is None else 0
-            for p in (bridge, sim)}
+    lost = receive_buffer_errors() - overflowed_before
     counted_bridge = {k: got["arm_bridge"].get(k, 0) for k in want_bridge}
     counted_sim = {k: got["sim_arm"].get(k, 0) for k in want_sim}
 
@@ -178,21 +224,22 @@ def test_malformed_can_frames(arm_rig, fault_row):
     mon.spin(0.3)
     moved = mon.latest["SIM_TRUTH"].position[0] - q0
     state = mon.latest["ARM_STATUS"].bridge_state
-    ok = (alive and not faults and counted_bridge == dict(want_bridge) and counted_sim == dict(want_sim)
+    ok = (alive and not unexplained and counted_bridge == dict(want_bridge) and counted_sim == dict(want_sim)
           and moved > 0.2 and state in (S.OK, S.WATCHDOG))
     fault_row("malformed CAN frames: arm_bridge + emulated modules",
               f"{len(msgs)} frames at {RATE}/s on the CAN bus: " + ", ".join(f"{kinds[k]} {k}" for k in CATEGORIES),
               "no crash, no fault; the bridge counts replies by class (malformed, unsolicited, unknown module, "
               "foreign id), the modules requests (malformed, foreign module, foreign id); joint 1 moved on "
-              "command afterwards" if ok else f"faults {faults[:2]}, alive {alive}, moved {moved:.3f} rad",
+              "command afterwards" if ok else f"faults {unexplained[:2]}, alive {alive}, moved {moved:.3f} rad",
               f"bridge: {sum(want_bridge.values())} for it, {sum(counted_bridge.values())} counted "
               f"({', '.join(f'{k[4:]} {v}' for k, v in sorted(counted_bridge.items()))}); modules: "
               f"{sum(want_sim.values())} for them, {sum(counted_sim.values())} counted "
-              f"({', '.join(f'{k[4:]} {v}' for k, v in sorted(counted_sim.items()))}); lost in the kernel: "
-              f"{lost['arm_bridge']} + {lost['sim_arm']}; {len(faults)} faults, {0 if alive else 1} crashes; "
-              f"joint 1 then moved {moved:.2f} rad in 1 s; {seconds:.0f} s", ok)
+              f"({', '.join(f'{k[4:]} {v}' for k, v in sorted(counted_sim.items()))}); lost to full receive "
+              f"buffers: {lost}; {len(unexplained)} faults, {0 if alive else 1} crashes; "
+              f"joint 1 then moved {moved:.2f} rad in 1 s; {seconds:.0f} s"
+              + "".join(f"; the machine's, reset: {e}" for e in explained), ok)
     assert alive
-    assert not faults, faults[:3]
+    assert not unexplained, unexplained[:3]
     assert counted_bridge == dict(want_bridge)
     assert counted_sim == dict(want_sim)
     assert moved > 0.2 and state in (S.OK, S.WATCHDOG)

@@ -1,11 +1,17 @@
-"""Datagrams the kernel dropped at a process's UDP sockets (its receive
-buffer was full), from /proc/net/udp of the test's network namespace: a
-count lower than sent is then loss in transit, not a miscount."""
+"""Datagrams the kernel dropped at UDP sockets of the test's network
+namespace: a count lower than sent is then loss in transit, not a miscount.
+
+A socket's `drops` (/proc/net/udp) also counts what a socket filter discarded
+on purpose, so on the CAN bus, where powercube.echo_filter drops each side's
+own ids, only the namespace's RcvbufErrors (/proc/net/snmp) is loss."""
 from __future__ import annotations
 
 import os
 import re
 from pathlib import Path
+
+from powercube.udp_socket import bus_socket
+from rigcommon import socket_filter
 
 
 def _inodes(pid: int) -> set[int]:
@@ -30,3 +36,19 @@ def drops(pid: int, port: int) -> int:
         if local_port == port and int(f[9]) in inodes:
             total += int(f[12])
     return total
+
+
+def receive_buffer_errors() -> int:
+    """Datagrams dropped for a full receive buffer, at any UDP socket of this
+    network namespace (/proc/net/snmp, Udp RcvbufErrors); a socket filter's
+    discards are not among them."""
+    rows = [line.split() for line in Path("/proc/net/snmp").read_text().splitlines() if line.startswith("Udp:")]
+    return int(rows[1][rows[0].index("RcvbufErrors")])
+
+
+def deaf(bus) -> None:
+    """A udp_multicast bus that only sends: a filter discards whatever reaches its
+    socket, whose unread queue would otherwise overflow into receive_buffer_errors()."""
+    with bus_socket(bus) as sock:
+        if sock is not None:
+            socket_filter.attach(sock, [(socket_filter.RET_K, 0, 0, socket_filter.DROP)])
