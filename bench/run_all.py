@@ -87,7 +87,9 @@ LOGGER_LIMIT = ("the logger's receive thread descheduled longer than its socket 
 def rig_bench(condition: str, extra: list[str]) -> Bench:
     """The whole rig, figures from its own log (bench/bench_rig.py); idle and loaded side by side."""
     ms, hz, x = "ms", "Hz", "×"
-    sched = "Python loops on 2 shared cores (SCHED_FIFO, no PREEMPT_RT, no isolated core)"
+    sched = ("Python loops on 2 shared cores (SCHED_FIFO, no PREEMPT_RT, no isolated core) and the host's "
+             "load at the hour: the same code's idle runs met it an hour after missing it (bench/STUDIES.md, "
+             "session 16)")
     return Bench(f"whole rig, {condition}: cameras, ages, latency (powercube7 ksom line) and the 2-DOF loop",
                  [PY, "bench/bench_rig.py", *extra], [
         Figure("powercube7_camera_hz_min_camera_left", "left camera, frames in the log per scored second", hz,
