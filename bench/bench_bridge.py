@@ -6,10 +6,13 @@ Run inside the namespace:
 The module side (emulated modules on udp_multicast with the 1 Mbit/s bus
 model, an ideal joint integrator at 1 kHz, and a controller publishing
 commands at 100 Hz) runs in a child process, as sim_arm and the
-controller would; the bridge runs here, with each cycle's start recorded.
+controller would, serving the bus in one loop as sim_arm does; both sides
+filter their own echoes as the rig's processes do; the bridge runs here, with each cycle's start recorded.
 Cases: powercube7 at its configured 100 Hz, powercube7 asked for 1 kHz (its
 ceiling), vertical2 at 1 kHz in torque mode (its controller's mode). Reports
-achieved rate, period error p50/p99, overruns, reply timeouts and late replies.
+achieved rate, period error p50/p99, overruns, reply timeouts (also as a share
+of the frames the bridge sent: a cycle does not wait for a late ack, so a rate
+the bus cannot carry shows as timeouts, not as a lower rate) and late replies.
 
 Both sides run at the priorities the launcher gives the rig
 (config/realtime.yaml) once their start-up is done: the bridge at
@@ -37,10 +40,15 @@ PORT = 43500
 
 
 def serve(rig_name: str, bitrate: int, fifo: bool) -> None:
-    """Child: modules + joints + a 100 Hz controller in the rig's mode, until SIGTERM."""
+    """Child: modules + joints + a 100 Hz controller in the rig's mode, until SIGTERM.
+    The bus is served as sim_arm serves it: in the one loop, between any two pieces
+    of work and whenever its socket is readable, with its own echoes filtered out."""
+    import select
+
     import can
     import lcm
     import rig
+    from powercube import echo_filter, ids
     from powercube.canbus import enlarge_receive_buffer
     from rigcommon import realtime
     from rigcommon.config import channel, load_rig
@@ -52,12 +60,9 @@ def serve(rig_name: str, bitrate: int, fifo: bool) -> None:
     r = load_rig(rig_name)
     bus = can.Bus(interface="udp_multicast", channel="239.74.163.2", port=PORT, fd=False)
     enlarge_receive_buffer(bus)
+    echo_filter.attach(bus, ids.reply_ids())
     modules = [EmulatedModule(j, watchdog_timeout=0.1) for j in r.joints]
     mbus = ModuleBus(bus, modules, bitrate=bitrate)
-    if fifo:        # as sim_arm: this loop at sim_arm's priority, its module-bus thread above the bridge
-        realtime.raise_thread(0, "sim_arm")
-        realtime.lock_memory()
-    mbus.start()
     lc = lcm.LCM(URL)
     session = [None]
     lc.subscribe(channel("status"), lambda _c, d: session.__setitem__(0, rig.joint_status_t.decode(d).session))
@@ -66,22 +71,24 @@ def serve(rig_name: str, bitrate: int, fifo: bool) -> None:
     torque = rig_name == "vertical2"
     mode = rig.joint_command_t.TORQUE if torque else rig.joint_command_t.VELOCITY
     amplitude = 0.5 if torque else 0.2
-    last = next_cmd = time.monotonic()
+    if fifo:        # as sim_arm once its start-up is done: this loop, the bus's service with it
+        realtime.raise_thread(0, "sim_arm")
+        realtime.lock_memory()
+    waited_on = [lc.fileno(), mbus.fileno()]
+    last = next_cmd = next_step = time.monotonic()
     seq = 0
     print("ready", flush=True)
     first_status = [None]
     while not stop.is_set():
-        try:
-            lc.handle_timeout(1)
-        except OSError:        # EINTR on SIGTERM
-            break
         now = time.monotonic()
-        dt, last = now - last, now
-        with mbus.lock:
-            for k, m in enumerate(modules):
-                v = m.drive.velocity if m.drive.kind == "velocity" else 0.0
-                q[k] += v * dt
-                m.update(now, q[k], v)
+        if now >= next_step:             # the joints at 1 kHz, as sim_arm's physics
+            next_step = max(next_step + 0.001, now - 0.001)
+            dt, last = now - last, now
+            with mbus.lock:
+                for k, m in enumerate(modules):
+                    v = m.drive.velocity if m.drive.kind == "velocity" else 0.0
+                    q[k] += v * dt
+                    m.update(now, q[k], v)
         if session[0] is not None and first_status[0] is None:
             first_status[0] = now
         # a controller that starts with the bridge waits out the bridge's start guard
@@ -93,7 +100,15 @@ def serve(rig_name: str, bitrate: int, fifo: bool) -> None:
             cmd.n = len(cmd.value)
             seq += 1
             lc.publish(channel("command"), cmd.encode())
-    mbus.stop()
+        mbus.serve()
+        asked = max(0.0, min(next_step, mbus.next_send_time()) - time.monotonic())
+        try:
+            readable, _, _ = select.select(waited_on, [], [], asked)
+        except InterruptedError:         # SIGTERM
+            break
+        mbus.serve(slept=asked)
+        if waited_on[0] in readable:
+            lc.handle_timeout(0)
     bus.shutdown()
 
 
@@ -103,6 +118,7 @@ def measure(rig_name: str, cycle_hz: float, seconds: float, bitrate: int, fifo: 
     import lcm
     import rig as rig_types
     from arm_bridge.bridge import Bridge
+    from powercube import echo_filter, ids
     from powercube.canbus import enlarge_receive_buffer
     from arm_bridge.safety import Settings
     from rigcommon import realtime
@@ -117,6 +133,7 @@ def measure(rig_name: str, cycle_hz: float, seconds: float, bitrate: int, fifo: 
                                        cycle_hz=cycle_hz)
         bus = can.Bus(interface="udp_multicast", channel="239.74.163.2", port=PORT, fd=False)
         enlarge_receive_buffer(bus)
+        echo_filter.attach(bus, ids.host_ids())        # as arm_bridge's open_bus
         bridge = Bridge(r, settings, lcm.LCM(URL), bus)
         if fifo:        # as arm_bridge's main: homing and the cycle at its priority, memory locked
             realtime.raise_thread(0, "arm_bridge")
@@ -150,7 +167,7 @@ def measure(rig_name: str, cycle_hz: float, seconds: float, bitrate: int, fifo: 
     return dict(rig=rig_name, n=len(r.joints), target_hz=cycle_hz,
                 achieved_hz=(len(t) - 1) / (t[-1] - t[0]), p50_ms=float(np.percentile(err, 50)),
                 p99_ms=float(np.percentile(err, 99)), overruns=bridge.overruns,
-                timeouts=d.timeouts, late=d.stray, state=bridge.state, ok_state=rig_types.joint_status_t.OK,
+                timeouts=d.timeouts, late=d.stray, sent=d.sent, state=bridge.state, ok_state=rig_types.joint_status_t.OK,
                 cycles=len(starts),
                 frames=d.sent + d.received)
 
@@ -180,7 +197,9 @@ def main() -> int:
         m = measure(rig_name, hz, args.seconds, args.bitrate, fifo)
         key = f"{rig_name}_{hz:g}hz"
         result.update({f"{key}_achieved_hz": m["achieved_hz"], f"{key}_p50_ms": m["p50_ms"],
-                       f"{key}_p99_ms": m["p99_ms"], f"{key}_ok": float(m["state"] == m["ok_state"])})
+                       f"{key}_p99_ms": m["p99_ms"], f"{key}_ok": float(m["state"] == m["ok_state"]),
+                       # a cycle that does not wait: a rate above what the bus carries shows here
+                       f"{key}_timeout_pct": 100.0 * m["timeouts"] / max(1, m["sent"])})
         print(f"| {m['rig']} | {m['n']} | {m['target_hz']:g} | {m['achieved_hz']:.1f} | {m['p50_ms']:.3f} | "
               f"{m['p99_ms']:.3f} | {m['overruns']} | {m['timeouts']} | {m['late']} | {m['frames']} | "
               f"{m['state']} |", flush=True)

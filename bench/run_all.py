@@ -155,8 +155,12 @@ def benches(model: Path, scratch: Path) -> list[Bench]:
                    "on the 1 Mbit/s bus model; the rest is two Python processes' scheduling)")]),
         Bench("arm_bridge cycle against emulated modules (1 Mbit/s bus model)", [PY, "bench/bench_bridge.py", "--seconds", "5"], [
             Figure("powercube7_100hz_achieved_hz", "7 modules, velocity mode, 100 Hz asked", hz, (">=", 99)),
-            Figure("powercube7_1000hz_achieved_hz", "7 modules, velocity mode, 1 kHz asked (bus ceiling ≈ 530–640 Hz)", hz),
+            Figure("powercube7_100hz_timeout_pct", "7 modules, 100 Hz: requests whose reply timed out", "%"),
+            Figure("powercube7_1000hz_achieved_hz", "7 modules, velocity mode, 1 kHz asked: cycles started", hz),
+            Figure("powercube7_1000hz_timeout_pct", "7 modules, 1 kHz: requests whose reply timed out (the bus "
+                   "model carries ≈ 530–640 such cycles/s; a cycle does not wait for the rest)", "%"),
             Figure("vertical2_1000hz_achieved_hz", "2 modules, torque mode, 1 kHz asked", hz),
+            Figure("vertical2_1000hz_timeout_pct", "2 modules, 1 kHz: requests whose reply timed out", "%"),
             Figure("vertical2_1000hz_p99_ms", "2 modules, 1 kHz, period error p99", ms, ("<=", 0.5),
                    "Python scheduling jitter on a shared 2-core VM"),
             Figure("fifo", "both sides at the launcher's real-time priorities (1: yes, 0: SCHED_OTHER)", "")]),
