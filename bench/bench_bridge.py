@@ -6,8 +6,9 @@ Run inside the namespace:
 The module side (emulated modules on udp_multicast with the 1 Mbit/s bus
 model, an ideal joint integrator at 1 kHz, and a controller publishing
 commands at 100 Hz) runs in a child process, as sim_arm and the
-controller would, serving the bus in one loop as sim_arm does; both sides
-filter their own echoes as the rig's processes do; the bridge runs here, with each cycle's start recorded.
+controller would, serving the bus in one loop as sim_arm does; the bridge
+runs here, with each cycle's start recorded. Both sides filter their own
+echoes, as the rig's processes do.
 Cases: powercube7 at its configured 100 Hz, powercube7 asked for 1 kHz (its
 ceiling), vertical2 at 1 kHz in torque mode (its controller's mode). Reports
 achieved rate, period error p50/p99, overruns, reply timeouts (also as a share

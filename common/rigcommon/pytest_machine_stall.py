@@ -5,8 +5,9 @@ summary says which and why. On this VM class both happen now and then, no
 process inside the guest can prevent either, and both trip the emulated
 modules' 60 ms watchdog as they would real modules'. A failure without such a
 stall, or a second failure, stands. The `machine_stalls` fixture lets a test
-attribute one fault to a stall itself, at the time it happened. RIG_PROC_STAT names another file to read
-the steal counters from, without the probes (this plugin's own test)."""
+attribute one fault to a stall itself, at the time it happened. RIG_PROC_STAT
+names another file to read the steal counters from, without the probes (this
+plugin's own test)."""
 from __future__ import annotations
 
 import os

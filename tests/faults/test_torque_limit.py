@@ -69,10 +69,10 @@ def test_torque_mode_stops_inside_the_margin_under_load(tmp_path, fault_row):
     beyond = sum(1 for w in words if w & c.ST_BEYOND_SOFT)
     faults = sum(1 for s in statuses if s.bridge_state == S.FAULT)
     # The silence as the bridge saw it: its statuses from the silence's start whose last command is
-    # one from before it, from its first WATCHDOG on (its timeout counts from when a command arrived, which the
-    # command's utime does not tell on a busy core). Each says WATCHDOG, or STALE where a late cycle or
-    # an old reply overrides it (vertical2's bound is 3 ms: with the host taking vCPUs, a CI run had
-    # only 311 WATCHDOG statuses in this second); none may say OK.
+    # one from before it, from its first WATCHDOG on (its timeout counts from when a command arrived,
+    # which the command's utime does not tell on a busy core). Each says WATCHDOG, or STALE where a
+    # late cycle or an old reply overrides it (vertical2's bound is 3 ms: with the host taking vCPUs,
+    # a CI run had only 311 WATCHDOG statuses in this second); none may say OK.
     held = [s for s in statuses if s.utime >= silent_us[0] and s.last_command_seq <= last_before]
     first = next((k for k, s in enumerate(held) if s.bridge_state == S.WATCHDOG), len(held))
     unfed = held[first:]
@@ -98,7 +98,8 @@ def test_torque_mode_stops_inside_the_margin_under_load(tmp_path, fault_row):
               "its watchdog holds the joints where it found them: no BEYOND_SOFT, no FAULT",
               f"closest {math.degrees(inside):.2f}° to the soft limit (margin "
               f"{math.degrees(margin):.0f}°); BEYOND_SOFT in {beyond} statuses; FAULT in {faults}; "
-              f"without commands for {unfed_s:.2f} s: WATCHDOG in {watchdog} statuses, STALE in {stale}, OK in {missed}", ok)
+              f"without commands for {unfed_s:.2f} s: WATCHDOG in {watchdog} statuses, STALE in {stale}, "
+              f"OK in {missed}", ok)
     assert q2.size > 100
     assert reached_margin, f"joint 2 got only to {math.degrees(float(q2[pushed].min())):.1f}° while pushed"
     assert went_silent, f"{unfed_s:.2f} s without commands: WATCHDOG {watchdog}, STALE {stale}, OK {missed}"
