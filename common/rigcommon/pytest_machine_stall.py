@@ -63,11 +63,23 @@ def pytest_runtest_protocol(item, nextitem):
             item.ihook.pytest_runtest_logreport(report=r)
         _RERUNS.append((item.nodeid, [s.describe() for s in stalls]))
         item._initrequest()
+        _forget_failed_fixtures(item)
         reports = runtestprotocol(item, nextitem=nextitem, log=False)
     for r in reports:
         item.ihook.pytest_runtest_logreport(report=r)
     item.ihook.pytest_runtest_logfinish(nodeid=item.nodeid, location=item.location)
     return True
+
+
+def _forget_failed_fixtures(item) -> None:
+    """pytest keeps a wider-scoped fixture's failed set-up (a session's rig that
+    faulted while the host took a vCPU) and raises it again for every later test:
+    forgotten before the run again, so that it is set up anew."""
+    for fixturedefs in item._fixtureinfo.name2fixturedefs.values():
+        for fixturedef in fixturedefs:
+            cached = fixturedef.cached_result
+            if cached is not None and cached[2] is not None:
+                fixturedef.finish(item._request)      # its finalizers, as at its scope's end
 
 
 def pytest_report_teststatus(report):
